@@ -1,0 +1,1 @@
+"""Launch descriptions, configuration, the ballbot command line, rosbag record/replay and plots."""

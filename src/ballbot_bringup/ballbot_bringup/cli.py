@@ -1,0 +1,203 @@
+"""The ``./ballbot`` command line (CONTRACT.md section 1).
+
+``./ballbot setup`` is handled before this module runs (tools/workspace.py, system
+Python); every other subcommand runs here, inside the project's ROS environment.
+Subcommands whose machinery lives elsewhere import it lazily so that ``--help`` and
+the light commands start fast.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import math
+import os
+import sys
+from pathlib import Path
+
+
+def repo_root() -> Path:
+    """The repository root: set by ./ballbot, else found from this (symlinked) source."""
+    env = os.environ.get("BALLBOT_ROOT")
+    if env:
+        return Path(env)
+    return Path(__file__).resolve().parents[3]
+
+
+class NotImplementedYet(SystemExit):
+    def __init__(self, what: str):
+        print(f"ballbot: not implemented yet: {what}", file=sys.stderr)
+        super().__init__(2)
+
+
+# ------------------------------------------------------------------------ commands
+def cmd_run(args: argparse.Namespace) -> int:
+    from .ament import NotFoundError, find_executable
+    try:
+        exe = find_executable(args.package, args.executable)
+    except NotFoundError as exc:
+        print(f"ballbot run: {exc}", file=sys.stderr)
+        return 1
+    os.execv(str(exe), [str(exe), *args.args])
+    return 0  # not reached
+
+
+def cmd_exec(args: argparse.Namespace) -> int:
+    command = list(args.command)
+    if command[:1] == ["--"]:
+        command = command[1:]
+    if not command:
+        print("ballbot exec: no command given (usage: ./ballbot exec -- CMD ...)", file=sys.stderr)
+        return 2
+    try:
+        os.execvp(command[0], command)
+    except FileNotFoundError:
+        print(f"ballbot exec: command not found: {command[0]}", file=sys.stderr)
+        return 127
+    return 0
+
+
+def cmd_test(args: argparse.Namespace) -> int:
+    import pytest
+    root = repo_root()
+    targets = args.pytest_args or [str(p) for p in sorted(root.glob("src/*/test"))] + [
+        str(root / "tests")]
+    os.chdir(root)
+    return int(pytest.main(["-c", str(root / "pytest.ini"), *targets]))
+
+
+def cmd_bench(args: argparse.Namespace) -> int:
+    from . import bench
+    return bench.main(repo_root(), args.names, quick=args.quick)
+
+
+def cmd_goal(args: argparse.Namespace) -> int:
+    from . import client
+    values = [args.x, args.y, args.yaw]
+    if not all(math.isfinite(v) for v in values):
+        print(f"ballbot goal: goal must be finite, got x={args.x} y={args.y} yaw={args.yaw}",
+              file=sys.stderr)
+        return 2
+    return client.publish_goal(args.x, args.y, args.yaw, wait=args.wait)
+
+
+def cmd_push(args: argparse.Namespace) -> int:
+    from . import client
+    values = [args.fx, args.fy, args.duration, args.height]
+    if not all(math.isfinite(v) for v in values) or args.duration <= 0 or args.height < 0:
+        print("ballbot push: forces must be finite, duration > 0 s, height >= 0 m",
+              file=sys.stderr)
+        return 2
+    return client.push(args.fx, args.fy, args.duration, args.height, timeout=args.timeout)
+
+
+#: Subcommands implemented by ``ballbot_bringup.<module>.main(argv)``, which parse
+#: their own arguments: name -> (module, one-line help, what is missing until it exists).
+DELEGATED = {
+    "demo": ("demo", "full graph headless on the lab map: stand up, move, get pushed, "
+             "sit down; bag, plots and summary in out/demo/", "demo (issue 7)"),
+    "launch": ("launcher", "start a launch description (sim, sim_arms, ...) as separate "
+               "processes: ./ballbot launch NAME [key:=value ...]", "launch (issue 4)"),
+    "bag": ("bag", "rosbag2 (MCAP) record | play | info", "bag record/play/info (issue 7)"),
+    "plot": ("plots", "PNG figures from a bag: ./ballbot plot BAG -o DIR", "plot (issue 7)"),
+}
+
+
+def run_delegated(name: str, argv: list[str]) -> int:
+    module, help_text, what = DELEGATED[name]
+    try:
+        mod = importlib.import_module(f"ballbot_bringup.{module}")
+    except ModuleNotFoundError as exc:
+        if exc.name != f"ballbot_bringup.{module}":
+            raise
+        if any(a in ("-h", "--help") for a in argv):
+            print(f"usage: ballbot {name} ...\n\n{help_text}\n\n(not implemented yet: {what})")
+            return 0
+        raise NotImplementedYet(what)
+    return int(mod.main(argv) or 0)
+
+
+# -------------------------------------------------------------------------- parser
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="ballbot",
+        description="The ballbot ROS 2 stack: simulated CMU ballbot, balancing control, "
+                    "shape trajectory planning and motion-policy navigation.",
+        epilog="Run `./ballbot COMMAND --help` for a command's options. "
+               "ROS_DOMAIN_ID is honoured; discovery stays on localhost unless "
+               "ROS_AUTOMATIC_DISCOVERY_RANGE is set.")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND", required=True)
+
+    sub.add_parser("setup", help="idempotent install and build (safe to rerun)",
+                   description="Create .venv, install the pinned requirements and colcon "
+                               "build the workspace. Handled by tools/workspace.py.")
+
+    sub.add_parser("demo", help=DELEGATED["demo"][1], add_help=False)
+
+    p = sub.add_parser("test", help="the whole test suite (what .ci/run calls)",
+                       description="Runs pytest over src/*/test and tests/. Extra arguments "
+                                   "go to pytest (e.g. -k NAME, -x, a path).")
+    p.add_argument("pytest_args", nargs=argparse.REMAINDER)
+    p.set_defaults(func=cmd_test)
+
+    sub.add_parser("launch", help=DELEGATED["launch"][1], add_help=False)
+
+    p = sub.add_parser("run", help="run an installed executable, like `ros2 run`",
+                       description="Run lib/PKG/EXE from the install prefix with the "
+                                   "remaining arguments (e.g. --ros-args -p rate:=500).")
+    p.add_argument("package")
+    p.add_argument("executable")
+    p.add_argument("args", nargs=argparse.REMAINDER)
+    p.set_defaults(func=cmd_run)
+
+    p = sub.add_parser("exec", help="run any command inside the project's ROS environment",
+                       description="Example: ./ballbot exec -- python -c 'import rclpy'")
+    p.add_argument("command", nargs=argparse.REMAINDER)
+    p.set_defaults(func=cmd_exec)
+
+    p = sub.add_parser("goal", help="publish a goal on goal_pose (frame map)",
+                       description="Publish a geometry_msgs/PoseStamped on goal_pose.")
+    p.add_argument("x", type=float, help="m, map frame")
+    p.add_argument("y", type=float, help="m, map frame")
+    p.add_argument("--yaw", type=float, default=0.0, help="rad (default 0)")
+    p.add_argument("--wait", type=float, default=5.0,
+                   help="s to wait for a subscriber (the navigator) before failing")
+    p.set_defaults(func=cmd_goal)
+
+    p = sub.add_parser("push", help="push the simulated robot (hw_sim/apply_disturbance)",
+                       description="Apply a horizontal force to the body, map frame.")
+    p.add_argument("fx", type=float, help="N")
+    p.add_argument("fy", type=float, help="N")
+    p.add_argument("--duration", type=float, default=0.2, help="s (default 0.2)")
+    p.add_argument("--height", type=float, default=0.0,
+                   help="m above the ball centre; 0 = the body's centre of mass")
+    p.add_argument("--timeout", type=float, default=5.0, help="s to wait for the service")
+    p.set_defaults(func=cmd_push)
+
+    sub.add_parser("bag", help=DELEGATED["bag"][1], add_help=False)
+
+    sub.add_parser("plot", help=DELEGATED["plot"][1], add_help=False)
+
+    p = sub.add_parser("bench", help="benchmarks; JSON results under bench/results/",
+                       description="Run bench/NAME.py (all when no NAME is given) and "
+                                   "write bench/results/NAME.json.")
+    p.add_argument("names", nargs="*", metavar="NAME")
+    p.add_argument("--quick", action="store_true", help="tiny sizes (smoke test)")
+    p.set_defaults(func=cmd_bench)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv and argv[0] in DELEGATED:
+        return run_delegated(argv[0], argv[1:])
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.command == "setup":
+        print("ballbot: run `./ballbot setup` from the repository root", file=sys.stderr)
+        return 2
+    return int(args.func(args) or 0)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,194 @@
+"""pytest plugin of the project: ROS isolation and fixtures at the node and graph levels.
+
+Loaded by the repository's ``conftest.py``. It gives every test run its own
+``ROS_DOMAIN_ID`` (reserved with a lock file, so two runs on one machine never see
+each other) and keeps DDS discovery on localhost. Fixtures:
+
+* ``ros`` -- an rclpy context with an executor spinning in a background thread; add the
+  node under test with ``ros.add(node)``, make helper nodes with ``ros.node(name)``,
+  wait with ``ros.wait_for(pred, timeout)``. Torn down even when the test fails.
+* ``graph`` -- starts installed executables as separate processes (the same process
+  group machinery as ``./ballbot launch``); every process is stopped at teardown, also
+  on failure or timeout, and at interpreter exit as a last resort.
+"""
+
+from __future__ import annotations
+
+import atexit
+import fcntl
+import os
+import random
+import threading
+import time
+from pathlib import Path
+from typing import Callable
+
+import pytest
+
+from .processes import ProcessGroup
+
+_DOMAIN_LOCK = None
+_LIVE_GROUPS: list[ProcessGroup] = []
+
+
+def reserve_domain_id(low: int = 1, high: int = 100) -> int:
+    """Reserve a ROS domain id no other test run on this machine holds (flock)."""
+    global _DOMAIN_LOCK
+    ids = list(range(low, high + 1))
+    random.Random(os.getpid()).shuffle(ids)
+    for domain in ids:
+        f = open(f"/tmp/ballbot-ros-domain-{domain}.lock", "w")
+        try:
+            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            f.close()
+            continue
+        _DOMAIN_LOCK = f
+        return domain
+    raise RuntimeError(f"all ROS domain ids {low}..{high} are held by other test runs")
+
+
+def pytest_configure(config) -> None:
+    if "BALLBOT_TEST_DOMAIN_ID" not in os.environ:
+        os.environ["BALLBOT_TEST_DOMAIN_ID"] = str(reserve_domain_id())
+    os.environ["ROS_DOMAIN_ID"] = os.environ["BALLBOT_TEST_DOMAIN_ID"]
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
+    os.environ.setdefault("MPLBACKEND", "Agg")
+
+
+def pytest_report_header(config) -> str:
+    return f"ballbot: ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID')} (reserved for this run)"
+
+
+@atexit.register
+def _stop_leftover_groups() -> None:
+    for group in list(_LIVE_GROUPS):
+        group.stop(timeout=1.0)
+
+
+def wait_for(predicate: Callable[[], bool], timeout: float, what: str = "condition",
+             poll: float = 0.01) -> None:
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        if time.monotonic() > deadline:
+            raise TimeoutError(f"timed out after {timeout:.1f} s waiting for {what}")
+        time.sleep(poll)
+
+
+class RosHarness:
+    """An rclpy context, its executor thread, and the nodes added to it."""
+
+    def __init__(self):
+        import rclpy
+        from rclpy.executors import MultiThreadedExecutor
+
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context)
+        self.executor = MultiThreadedExecutor(num_threads=2, context=self.context)
+        self.nodes = []
+        self._thread = threading.Thread(target=self._spin, daemon=True)
+        self._thread.start()
+
+    def _spin(self) -> None:
+        from rclpy.executors import ExternalShutdownException
+        try:
+            while self.context.ok():
+                self.executor.spin_once(timeout_sec=0.05)
+        except (ExternalShutdownException, RuntimeError):
+            pass
+
+    def node(self, name: str, **kwargs):
+        import rclpy
+        node = rclpy.create_node(name, context=self.context, **kwargs)
+        return self.add(node)
+
+    def add(self, node):
+        self.nodes.append(node)
+        self.executor.add_node(node)
+        return node
+
+    def wait_for(self, predicate: Callable[[], bool], timeout: float = 10.0,
+                 what: str = "condition") -> None:
+        wait_for(predicate, timeout, what)
+
+    def wait_for_nodes(self, names: list[str], timeout: float = 20.0) -> None:
+        probe = self.nodes[0] if self.nodes else self.node("ballbot_test_probe")
+        wait_for(lambda: set(names) <= set(probe.get_node_names()), timeout,
+                 f"nodes {names}")
+
+    def close(self) -> None:
+        self.executor.shutdown(timeout_sec=2.0)
+        for node in self.nodes:
+            try:
+                node.destroy_node()
+            except Exception:  # teardown must go on
+                pass
+        self.context.try_shutdown()
+        self._thread.join(timeout=2.0)
+
+
+@pytest.fixture
+def ros():
+    harness = RosHarness()
+    try:
+        yield harness
+    finally:
+        harness.close()
+
+
+class GraphHarness:
+    """Installed executables started as separate processes for one test."""
+
+    def __init__(self, log_dir: Path):
+        self.group = ProcessGroup(log_dir=log_dir, echo=None)
+        _LIVE_GROUPS.append(self.group)
+
+    def start(self, package: str, executable: str, name: str | None = None,
+              params: dict | None = None, remaps: dict | None = None,
+              args: list[str] | None = None):
+        """Start ``ros2 run package executable`` with parameters and remaps."""
+        from .ament import find_executable
+        argv = [str(find_executable(package, executable)), *(args or [])]
+        ros_args = []
+        for key, value in (params or {}).items():
+            ros_args += ["-p", f"{key}:={_param_text(value)}"]
+        for src, dst in (remaps or {}).items():
+            ros_args += ["-r", f"{src}:={dst}"]
+        if ros_args:
+            argv += ["--ros-args", *ros_args]
+        return self.group.start(name or executable, argv)
+
+    def start_command(self, name: str, argv: list[str]):
+        return self.group.start(name, argv)
+
+    def check_alive(self) -> None:
+        self.group.check_alive()
+
+    def output(self, name: str) -> str:
+        for child in self.group.children:
+            if child.name == name:
+                return "".join(child.lines)
+        raise KeyError(name)
+
+    def stop(self) -> dict[str, int]:
+        codes = self.group.stop()
+        if self.group in _LIVE_GROUPS:
+            _LIVE_GROUPS.remove(self.group)
+        return codes
+
+
+def _param_text(value) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, (list, tuple)):
+        return "[" + ",".join(_param_text(v) for v in value) + "]"
+    return str(value)
+
+
+@pytest.fixture
+def graph(tmp_path):
+    harness = GraphHarness(tmp_path / "logs")
+    try:
+        yield harness
+    finally:
+        harness.stop()
