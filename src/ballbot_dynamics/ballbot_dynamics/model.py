@@ -13,6 +13,7 @@ from typing import Sequence
 import casadi as ca
 import numpy as np
 
+from .compiled import compiled
 from .fastcall import BatchFunction, FastFunction
 from .lagrange import coriolis_matrix, euler_lagrange, spd_solve
 
@@ -120,10 +121,17 @@ class Model:
         return D
 
     # -- numeric evaluation -------------------------------------------------------
+    # Hot paths evaluated through native code when a C compiler is available.
+    _COMPILED = ("f_forward_dynamics", "f_forward_dynamics_friction")
+
+    def _numeric(self, key):
+        f = getattr(self, key)
+        return compiled(f) if key in self._COMPILED else f
+
     def _call(self, key, *args):
         fast = self._fast.get(key)
         if fast is None:
-            fast = self._fast[key] = FastFunction(getattr(self, key))
+            fast = self._fast[key] = FastFunction(self._numeric(key))
         return fast(*args)
 
     def mass_matrix(self, q) -> np.ndarray:
@@ -174,7 +182,7 @@ class Model:
         key = "f_forward_dynamics_friction" if friction else "f_forward_dynamics"
         batch = self._batch.get(key)
         if batch is None:
-            batch = self._batch[key] = BatchFunction(getattr(self, key))
+            batch = self._batch[key] = BatchFunction(self._numeric(key))
         return batch(Q, QD, U)
 
     def batch_function(self, f: ca.Function, chunk: int = 4096) -> BatchFunction:
@@ -195,6 +203,7 @@ class Model:
         qd0 = np.zeros(self.n) if qd0 is None else np.asarray(qd0, float)
         u0 = np.zeros(self.m) if u0 is None else np.asarray(u0, float)
         A, B = self._call("f_linearization", q0, qd0, u0)
+        B = B.reshape(2 * self.n, self.m)
         if friction and self._Dv > 0:
             Minv_D = np.zeros((self.n, self.n))
             Minv_D[:, self.friction_idx] = np.linalg.solve(
@@ -210,13 +219,15 @@ class Model:
         return f(q, qd, u)
 
     def rk4_step_function(self, dt: float, friction: bool = True, substeps: int = 1,
-                          jit: bool = False) -> ca.Function:
+                          native: bool | None = None) -> ca.Function:
         """Compiled fixed-step RK4 map (x, u) -> x_next, x = [q, qd] (2n), u held over dt.
 
-        Expanded to one SX Function (CasADi's virtual machine), so a simulator makes one
-        call per step; ``jit=True`` additionally compiles it with the system C compiler.
+        One SX Function for the whole step (``substeps`` RK4 stages of dt/substeps), so
+        a simulator makes one call per step. ``native`` (default: when a C compiler is
+        available) compiles it to C (see compiled.py); ``native=False`` keeps the
+        differentiable SX Function.
         """
-        key = (float(dt), bool(friction), int(substeps), bool(jit))
+        key = (float(dt), bool(friction), int(substeps), native)
         f = self._rk4.get(key)
         if f is not None:
             return f
@@ -236,8 +247,9 @@ class Model:
             k3 = rhs(xk + 0.5 * h * k2)
             k4 = rhs(xk + h * k3)
             xk = xk + (h / 6.0) * (k1 + 2 * k2 + 2 * k3 + k4)
-        opts = {"jit": True, "compiler": "shell", "jit_options": {"flags": ["-O2"]}} if jit else {}
-        f = ca.Function(f"{self.name}_rk4", [x, u], [xk], ["x", "u"], ["x_next"], opts)
+        tag = f"{int(round(dt * 1e9))}ns_{'fr' if friction else 'nofr'}_{substeps}"
+        f = ca.Function(f"{self.name}_rk4_{tag}", [x, u], [ca.densify(xk)], ["x", "u"], ["x_next"])
+        f = compiled(f, native)
         self._rk4[key] = f
         return f
 

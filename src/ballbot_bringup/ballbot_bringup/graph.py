@@ -1,0 +1,126 @@
+"""The launch descriptions, written once (ROS-free).
+
+``./ballbot launch NAME`` (ballbot_bringup.launcher) and the ``launch_ros`` files in
+``launch/`` (``ros2 launch ballbot_bringup sim.launch.py`` on an apt install) both
+build their processes from :func:`describe`. A node's parameters come from its own
+package's ``config/<executable>.yaml`` (the defaults it declares) plus the overrides
+that the launch options imply here.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+
+@dataclass(frozen=True)
+class NodeSpec:
+    """One process of a launch description."""
+    package: str
+    executable: str
+    params: dict[str, Any] = field(default_factory=dict)
+    remaps: dict[str, str] = field(default_factory=dict)
+
+    @property
+    def name(self) -> str:
+        return self.executable
+
+    @property
+    def params_file(self) -> tuple[str, str]:
+        """(package, file) of the node's defaults, relative to the package share."""
+        return self.package, f"config/{self.executable}.yaml"
+
+
+@dataclass(frozen=True)
+class Option:
+    default: str
+    help: str
+    parse: Callable[[str], Any] = str
+
+
+def _bool(text: str) -> bool:
+    value = text.strip().lower()
+    if value in ("true", "1", "yes", "on"):
+        return True
+    if value in ("false", "0", "no", "off"):
+        return False
+    raise ValueError(f"expected true or false, got {text!r}")
+
+
+def _rate(text: str) -> float:
+    value = float(text)
+    if not math.isfinite(value) or not 10.0 <= value <= 2000.0:
+        raise ValueError(f"control rate must be within 10..2000 Hz, got {text!r}")
+    return value
+
+
+def _map_name(text: str) -> str:
+    if not text.strip():
+        raise ValueError("map must name a shipped map (lab, empty, corridor) or a YAML path")
+    return text.strip()
+
+
+#: Launch options shared by every description: name -> Option.
+OPTIONS: dict[str, Option] = {
+    "map": Option("lab", "map name (lab, empty, corridor) or path to a Nav2 map YAML",
+                  _map_name),
+    "rate": Option("200", "control rate of the simulator's sensors and the controllers, Hz",
+                   _rate),
+    "lockstep": Option("false", "true: the simulation advances only when every controller "
+                       "has answered the control period (deterministic)", _bool),
+    "legs_down": Option("true", "start at rest on the legs (false: start balancing)", _bool),
+    "record": Option("", "record every topic to this rosbag2 (MCAP) directory"),
+}
+
+CONTROLLERS = ("state_estimator", "balance_controller", "outer_loop", "yaw_controller",
+               "leg_controller")
+
+
+def parse_options(pairs: dict[str, str]) -> dict[str, Any]:
+    """Launch arguments key:=value -> typed options; unknown keys are an error."""
+    unknown = sorted(set(pairs) - set(OPTIONS))
+    if unknown:
+        raise ValueError(f"unknown launch option(s) {unknown}; known: {sorted(OPTIONS)}")
+    out = {}
+    for key, option in OPTIONS.items():
+        text = pairs.get(key, option.default)
+        try:
+            out[key] = option.parse(text)
+        except ValueError as exc:
+            raise ValueError(f"launch option {key}:={text}: {exc}") from None
+    return out
+
+
+def _graph(model: str, arms: bool, options: dict[str, Any]) -> list[NodeSpec]:
+    rate = options["rate"]
+    sim = NodeSpec("ballbot_hw_sim", "hw_sim", {
+        "model": model, "map": options["map"], "lockstep": options["lockstep"],
+        "control_rate": rate, "start_legs_down": options["legs_down"]})
+    nodes = [sim, NodeSpec("ballbot_hw_sim", "map_server", {"map": options["map"]})]
+    for exe in CONTROLLERS:
+        nodes.append(NodeSpec("ballbot_control", exe, {"control_rate": rate}))
+    if arms:
+        nodes.append(NodeSpec("ballbot_control", "arm_controller", {"control_rate": rate}))
+    nodes.append(NodeSpec("ballbot_planner", "shape_planner", {"model": model}))
+    return nodes
+
+
+#: name -> (one-line help, builder(options) -> nodes)
+DESCRIPTIONS: dict[str, tuple[str, Callable[[dict[str, Any]], list[NodeSpec]]]] = {
+    "sim": ("the full graph on the simulated 3D ballbot (no arms)",
+            lambda o: _graph("ballbot_3d", False, o)),
+    "sim_arms": ("the full graph on the simulated 3D ballbot with two 2-DOF arms",
+                 lambda o: _graph("ballbot_3d_arms", True, o)),
+}
+
+
+def describe(name: str, pairs: dict[str, str] | None = None) -> tuple[list[NodeSpec], dict]:
+    """The nodes of description ``name`` for launch arguments ``pairs`` (key -> text)."""
+    if name not in DESCRIPTIONS:
+        raise KeyError(f"unknown launch description '{name}'; known: {sorted(DESCRIPTIONS)}")
+    options = parse_options(pairs or {})
+    nodes = DESCRIPTIONS[name][1](options)
+    for node in nodes:
+        node.params.setdefault("use_sim_time", True)
+    return nodes, options

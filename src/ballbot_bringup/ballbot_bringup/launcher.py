@@ -1,0 +1,155 @@
+"""``./ballbot launch NAME [key:=value ...]``: a launch description as separate processes.
+
+Every node of :func:`ballbot_bringup.graph.describe` runs as its own process (its
+installed executable, its package's params file, the option overrides), its log lines
+prefixed with its name. The launcher waits until each node is in the ROS graph, then
+watches them: Ctrl-C or SIGTERM stops all cleanly (exit 0); a node that dies stops the
+rest and the launcher exits non-zero naming it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import signal
+import sys
+import threading
+import time
+from pathlib import Path
+
+from . import graph
+from .ament import NotFoundError, find_executable, package_share
+from .processes import ChildDied, ProcessGroup
+
+
+def node_argv(spec: graph.NodeSpec) -> list[str]:
+    """The command line of one node: executable, params file, overrides, remaps."""
+    argv = [str(find_executable(spec.package, spec.executable)), "--ros-args",
+            "-r", f"__node:={spec.name}"]
+    package, rel = spec.params_file
+    params_file = package_share(package) / rel
+    if params_file.exists():
+        argv += ["--params-file", str(params_file)]
+    for key, value in spec.params.items():
+        argv += ["-p", f"{key}:={_param_text(value)}"]
+    for src, dst in spec.remaps.items():
+        argv += ["-r", f"{src}:={dst}"]
+    return argv
+
+
+def _param_text(value) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    return str(value)
+
+
+def recorder_argv(out_dir: str) -> list[str]:
+    """The rosbag recorder process that ``record:=DIR`` adds."""
+    return [sys.executable, "-m", "ballbot_bringup.bag", "record", "-o", out_dir]
+
+
+class Launch:
+    """A running launch description (also used by the demo and the tests)."""
+
+    def __init__(self, name: str, pairs: dict[str, str] | None = None,
+                 log_dir: Path | None = None, echo=sys.stdout):
+        self.name = name
+        self.nodes, self.options = graph.describe(name, pairs)
+        self.group = ProcessGroup(log_dir=log_dir, echo=echo)
+        self._probe = None
+        self._context = None
+
+    def start(self, timeout: float = 60.0) -> None:
+        argvs = [(spec.name, node_argv(spec)) for spec in self.nodes]  # fail before starting
+        for name, argv in argvs:
+            self.group.start(name, argv)
+        if self.options.get("record"):
+            self.group.start("recorder", recorder_argv(self.options["record"]))
+        self.wait_until_up([spec.name for spec in self.nodes], timeout)
+
+    def wait_until_up(self, names: list[str], timeout: float) -> None:
+        import rclpy
+        self._context = rclpy.Context()
+        rclpy.init(context=self._context)
+        self._probe = rclpy.create_node("ballbot_launcher", context=self._context,
+                                        start_parameter_services=False)
+
+        def up() -> bool:
+            present = {n for n, _ in self._probe.get_node_names_and_namespaces()}
+            return set(names) <= present
+
+        try:
+            self.group.wait_until(up, timeout, what="nodes " + ", ".join(names), poll=0.1)
+        except TimeoutError:
+            present = {n for n, _ in self._probe.get_node_names_and_namespaces()}
+            missing = sorted(set(names) - present)
+            raise TimeoutError(f"nodes not up after {timeout:.0f} s: {', '.join(missing)}")
+
+    def stop(self) -> dict[str, int]:
+        codes = self.group.stop()
+        if self._probe is not None:
+            self._probe.destroy_node()
+            self._context.try_shutdown()
+            self._probe = None
+        return codes
+
+
+def parse_pairs(items: list[str]) -> dict[str, str]:
+    pairs = {}
+    for item in items:
+        key, sep, value = item.partition(":=")
+        if not sep or not key:
+            raise ValueError(f"launch arguments are key:=value, got {item!r}")
+        pairs[key] = value
+    return pairs
+
+
+def build_parser() -> argparse.ArgumentParser:
+    lines = [f"  {name:10s} {help_}" for name, (help_, _) in graph.DESCRIPTIONS.items()]
+    opts = [f"  {k}:={o.default or '(none)'}  {o.help}" for k, o in graph.OPTIONS.items()]
+    parser = argparse.ArgumentParser(
+        prog="ballbot launch", formatter_class=argparse.RawDescriptionHelpFormatter,
+        description="Start a launch description as separate processes; Ctrl-C or "
+                    "SIGTERM stops them all.\n\ndescriptions:\n" + "\n".join(lines) +
+                    "\n\noptions (key:=value):\n" + "\n".join(opts))
+    parser.add_argument("name", help="launch description")
+    parser.add_argument("args", nargs="*", metavar="key:=value")
+    parser.add_argument("--log-dir", type=Path, help="also write each node's log here")
+    parser.add_argument("--timeout", type=float, default=60.0,
+                        help="s to wait for every node to come up (default 60)")
+    return parser
+
+
+def main(argv: list[str]) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        launch = Launch(args.name, parse_pairs(args.args), log_dir=args.log_dir)
+    except (KeyError, ValueError) as exc:
+        print(f"ballbot launch: {exc.args[0] if exc.args else exc}", file=sys.stderr)
+        return 2
+    stop = threading.Event()
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, lambda *_: stop.set())
+    try:
+        launch.start(timeout=args.timeout)
+        print(f"[launch] {args.name}: {len(launch.nodes)} nodes up "
+              f"(ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID', '0')}); Ctrl-C to stop",
+              flush=True)
+        dead = launch.group.wait_any_exit(stop_event=stop)
+    except NotFoundError as exc:
+        print(f"ballbot launch: {exc}", file=sys.stderr)
+        launch.stop()
+        return 1
+    except (ChildDied, TimeoutError) as exc:
+        print(f"ballbot launch: {exc}", file=sys.stderr)
+        launch.stop()
+        return 1
+    if dead is not None:
+        print(f"ballbot launch: node '{dead.name}' exited with code {dead.returncode}; "
+              "stopping the others", file=sys.stderr)
+        launch.stop()
+        return 1
+    print("[launch] stopping", flush=True)
+    codes = launch.stop()
+    print("[launch] stopped: " + ", ".join(f"{n}={c}" for n, c in codes.items()), flush=True)
+    return 0
