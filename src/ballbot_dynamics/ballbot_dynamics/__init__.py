@@ -25,6 +25,12 @@ solve with an LDL^T factorisation of M. Motor currents map to u through ``drive`
 Shape-accelerated structure (thesis ch. 4): index sets on the Model, Gamma, Gamma', K_qs,
 K_qx in ``shape``, the property (a)-(i) checker in ``properties``.
 
+Speed: the numeric hot paths (``forward_dynamics``, ``forward_dynamics_batch``,
+``rk4_step_function``/``rk4_step``) run as C compiled once per model and parameter set
+into ``$BALLBOT_DYNAMICS_CACHE`` (default ``~/.cache/ballbot_dynamics``) when a C compiler
+exists; ``BALLBOT_DYNAMICS_COMPILE=0`` or no compiler falls back to CasADi's VM with
+identical results. The ``f_*`` CasADi handles stay symbolic (differentiable).
+
 Parameters: ``load_params('cart_pole' | 'ballbot' | 'ballbot_arms' | <model name>,
 overrides)`` reads ``config/*.yaml``; ``load_model(name, {'m_a': 2.0})`` overrides.
 Models are cached per (name, parameters) in the process.

@@ -83,7 +83,8 @@ class Model:
         self.f_bias = ca.Function("bias", [q, qd], [cse(bias)], ["q", "qd"], ["bias"])
         self.f_gravity = ca.Function("gravity", [q], [cse(el.G)], ["q"], ["G"])
         self.f_coriolis = ca.Function("coriolis", [q, qd], [cse(el.Cqd)], ["q", "qd"], ["Cqd"])
-        self.f_energy = ca.Function("energy", [q, qd], [ca.densify(T), ca.densify(V)], ["q", "qd"], ["T", "V"])
+        self.f_energy = ca.Function("energy", [q, qd], [ca.densify(T), ca.densify(V)],
+                                    ["q", "qd"], ["T", "V"])
         self.f_forward_dynamics = ca.Function("forward_dynamics", [q, qd, u], [cse(qdd)],
                                               ["q", "qd", "u"], ["qdd"])
         self.f_forward_dynamics_friction = ca.Function(
@@ -252,6 +253,14 @@ class Model:
         f = compiled(f, native)
         self._rk4[key] = f
         return f
+
+    def rk4_step(self, x, u, dt: float, friction: bool = True) -> np.ndarray:
+        """Numeric x_next (2n,) of rk4_step_function(dt, friction) without DM overhead."""
+        key = ("rk4", float(dt), bool(friction))
+        fast = self._fast.get(key)
+        if fast is None:
+            fast = self._fast[key] = FastFunction(self.rk4_step_function(dt, friction))
+        return fast(x, u)
 
     # -- shape-accelerated structure (built on first use, see shape.py) -------------
     def _shape_function(self, key):

@@ -154,7 +154,8 @@ def check_shape_accelerated(model, neighborhood: float = 0.2, samples: int = 40,
             s = np.linalg.svd(np.hstack([A - lam * np.eye(N), B]), compute_uv=False)
             worst = min(worst, float(s[N - 1] / max(s[0], 1e-300)))
         return PropertyResult("e", TITLES["e"], worst > tol, worst,
-                              f"PBH test: min over eigenvalues of sigma_N/sigma_1 of [A - lam I, B] = {worst:.2e}")
+                              "PBH test: min over eigenvalues of sigma_N/sigma_1 of "
+                              f"[A - lam I, B] = {worst:.2e}")
 
     def f():
         qs = ca.SX.sym("qs", ns)
@@ -168,7 +169,8 @@ def check_shape_accelerated(model, neighborhood: float = 0.2, samples: int = 40,
         sym_ev = np.linalg.eigvalsh(0.5 * (J + J.T))
         ok = bool(np.all(ev.real < 0) and np.all(sym_ev < 0))
         return PropertyResult("f", TITLES["f"], ok, ev.real.tolist(),
-                              f"eigenvalues of d(M_susu^-1 G_su)/dq_su at 0: {np.round(ev, 4).tolist()} (must be < 0)")
+                              "eigenvalues of d(M_susu^-1 G_su)/dq_su at 0: "
+                              f"{np.round(ev, 4).tolist()} (must be < 0)")
 
     def g():
         worst = np.inf
@@ -185,7 +187,8 @@ def check_shape_accelerated(model, neighborhood: float = 0.2, samples: int = 40,
         ok = worst > tol and rank_ok
         return PropertyResult("g", TITLES["g"], ok, worst,
                               f"min sigma_min/sigma_max of M_sux over the origin and {samples} shapes "
-                              f"|q_s| <= {neighborhood} rad: {worst:.3e}; rank [M_sux, M_susa] = n_u: {rank_ok}")
+                              f"|q_s| <= {neighborhood} rad: {worst:.3e}; "
+                              f"rank [M_sux, M_susa] = n_u: {rank_ok}")
 
     def _per_set(key, J):
         J = np.asarray(J, float)

@@ -47,7 +47,7 @@ def _solve_small(A, b):
 
 def build_functions(model) -> dict:
     """CasADi Functions of the shape structure (cached on the Model by its properties)."""
-    nx, ns = len(model.position_idx), len(model.shape_idx)
+    ns = len(model.shape_idx)
     u_rows = model.unactuated_idx.tolist()
     x_cols, s_cols = model.position_idx.tolist(), model.shape_idx.tolist()
     qs = ca.SX.sym("qs", ns)

@@ -55,11 +55,16 @@ def test_virtual_work_and_inverse(rng):
     assert J.shape == (5, 2, 2)
 
 
-def test_drive_moves_the_ball_forward():
-    """Positive current on the x pair accelerates the ball toward +x from rest."""
+def test_drive_moves_the_ball_and_tilts_the_body_back():
+    """Current on the x pair rolls the ball toward +x and, by reaction, pitches the body
+    back (phi_y'' < 0); the y pair rolls it toward +y and rolls the body toward -y
+    (phi_x'' > 0)."""
     model = load_model("ballbot_3d")
     p = model.params
     u = drive.currents_to_generalized_forces([2.0, 2.0, 0.0, 0.0], 0.0, 0.0, p)
-    q = np.zeros(4)
-    qdd = model.forward_dynamics(q, np.zeros(4), u)
-    assert p["r"] * (qdd[0] + qdd[3]) > 0 or qdd[0] > 0
+    assert np.allclose(u, [2 * p["K_t"], 0.0])
+    qdd = model.forward_dynamics(np.zeros(4), np.zeros(4), u)
+    assert p["r"] * (qdd[0] + qdd[3]) > 0 and qdd[3] < 0 and np.allclose(qdd[[1, 2]], 0)
+    u = drive.currents_to_generalized_forces([0.0, 0.0, 2.0, 2.0], 0.0, 0.0, p)
+    qdd = model.forward_dynamics(np.zeros(4), np.zeros(4), u)
+    assert p["r"] * (qdd[1] - qdd[2]) > 0 and qdd[2] > 0 and np.allclose(qdd[[0, 3]], 0)

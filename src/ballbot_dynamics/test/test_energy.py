@@ -1,6 +1,5 @@
 """Energy conservation without input and friction, from a tilted start."""
 import numpy as np
-import pytest
 from scipy.integrate import solve_ivp
 
 START = {

@@ -2,7 +2,6 @@
 linearization, closed forms and reductions between models."""
 import casadi as ca
 import numpy as np
-import pytest
 
 from ballbot_dynamics import load_model, load_params
 from ballbot_dynamics.models import ballbot_3d_arms
@@ -227,3 +226,10 @@ def test_arm_geometry():
     q[3] = 0.3  # joint 2 swings the mass toward +y: a roll torque
     G = model.gravity(q)
     assert np.isclose(G[6], p["m_a"] * p["g"] * p["l_a"] * np.sin(0.3))
+
+
+def test_rk4_step_numeric(model, rng):
+    q, qd, u = random_state(model, rng, 0.2)
+    x = np.concatenate([q, qd])
+    step = model.rk4_step_function(2e-3)
+    assert np.allclose(model.rk4_step(x, u, 2e-3), np.asarray(step(x, u)).ravel(), atol=1e-14)

@@ -1,0 +1,71 @@
+"""The launch_ros files build the same graph as ./ballbot launch.
+
+`launch` and `launch_ros` are not on PyPI, so this test runs the launch files against
+minimal stand-ins that record what they are asked to build; on an apt-installed
+ROS 2 the real packages take their place (ros2 launch ballbot_bringup sim.launch.py).
+"""
+
+import importlib.util
+import sys
+import types
+from pathlib import Path
+
+import pytest
+
+from ballbot_bringup import graph
+
+LAUNCH_DIR = Path(__file__).resolve().parent.parent / "launch"
+
+
+class Recorded:
+    def __init__(self, *args, **kwargs):
+        self.args, self.kwargs = args, kwargs
+
+
+@pytest.fixture
+def fake_launch(monkeypatch):
+    class LaunchConfiguration(Recorded):
+        def perform(self, context):
+            return context[self.args[0]]
+
+    launch = types.ModuleType("launch")
+    launch.LaunchDescription = Recorded
+    actions = types.ModuleType("launch.actions")
+    actions.DeclareLaunchArgument = Recorded
+    actions.ExecuteProcess = Recorded
+    actions.OpaqueFunction = Recorded
+    subs = types.ModuleType("launch.substitutions")
+    subs.LaunchConfiguration = LaunchConfiguration
+    launch_ros = types.ModuleType("launch_ros")
+    ros_actions = types.ModuleType("launch_ros.actions")
+    ros_actions.Node = Recorded
+    for name, mod in {"launch": launch, "launch.actions": actions,
+                      "launch.substitutions": subs, "launch_ros": launch_ros,
+                      "launch_ros.actions": ros_actions}.items():
+        monkeypatch.setitem(sys.modules, name, mod)
+
+
+def load(name):
+    spec = importlib.util.spec_from_file_location(name, LAUNCH_DIR / f"{name}.launch.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module.generate_launch_description()
+
+
+@pytest.mark.parametrize("name", ["sim", "sim_arms"])
+def test_launch_file_matches_description(fake_launch, name):
+    description = load(name)
+    entities = description.args[0]
+    declared = {e.args[0]: e.kwargs["default_value"] for e in entities
+                if "default_value" in e.kwargs}
+    assert declared == {k: o.default for k, o in graph.OPTIONS.items()}
+    opaque = entities[-1]
+    context = dict(declared, map="corridor", record="/tmp/bag")
+    nodes = opaque.kwargs["function"](context)
+    launched = [n.kwargs["executable"] for n in nodes if "executable" in n.kwargs]
+    specs, _ = graph.describe(name, context)
+    assert launched == [s.executable for s in specs]
+    hw_sim = next(n for n in nodes if n.kwargs.get("executable") == "hw_sim")
+    assert hw_sim.kwargs["parameters"][-1]["map"] == "corridor"
+    recorder = [n for n in nodes if "cmd" in n.kwargs]
+    assert recorder and recorder[0].kwargs["cmd"][-1] == "/tmp/bag"
