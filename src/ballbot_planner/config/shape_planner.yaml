@@ -1,0 +1,16 @@
+# shape_planner defaults (thesis 4.2); --params-file form.
+shape_planner:
+  ros__parameters:
+    default_sample_period: 0.01     # s, planning grid when a request gives 0
+    min_sample_period: 0.001        # s, smallest accepted request sample_period
+    max_samples: 20000              # samples per plan (duration / sample_period + 1)
+    sse_period: 0.1                 # s, spacing of the SSE evaluation instants (Table 4.1: 10 Hz)
+    sse_tolerance: 1.0e-3           # m^2, SSE stopping criterion (Table 4.1)
+    function_tolerance: 1.0e-6      # LM convergence: a step lowers the SSE by less than this x (1 + SSE)
+    max_iterations: 100             # LM iterations
+    acceleration_bound_body: 2.0    # m/s^2, peak ball acceleration produced by the body (4.2.6)
+    acceleration_bound_arm: 0.082   # m/s^2, peak ball acceleration produced by each arm (4.2.6)
+    switch_acceleration_tolerance: 0.005  # m/s^2, max desired acceleration at an instantaneous W switch
+    weight_blend_time: 0.5          # s, smooth W blend across each phase switch (0: instantaneous)
+    default_frame: "odom"           # frame of the published reference when the request gives none
+    preload_models: ["ballbot_3d"]  # models whose planners are built at start-up
