@@ -7,6 +7,8 @@ PACKAGE = "ballbot_hw_sim"
 
 #: Executables (node name = executable name), added as each node is implemented.
 NODES = {
+    "hw_sim": "ballbot_hw_sim.nodes.hw_sim:main",
+    "map_server": "ballbot_hw_sim.nodes.map_server:main",
 }
 
 setup(
@@ -18,6 +20,7 @@ setup(
         ("share/" + PACKAGE, ["package.xml"]),
         ("share/" + PACKAGE + "/config", glob("config/*.yaml")),
         ("share/" + PACKAGE + "/launch", glob("launch/*.py")),
+        ("share/" + PACKAGE + "/maps", glob("maps/*")),
     ],
     install_requires=["setuptools"],
     zip_safe=True,

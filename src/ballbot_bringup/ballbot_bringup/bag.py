@@ -407,7 +407,7 @@ class Player:
             self._clock_cls = Clock
             self.clock_pub = self.node.create_publisher(Clock, "/clock", QoSProfile(depth=10))
         self.published = 0
-        self.gaps_late_ns: list[int] = []  # scheduling lateness (diagnostic)
+        self.max_late_s = 0.0  # worst lateness of a publish against its schedule
 
     # --------------------------------------------------------------- control
     def pause(self) -> None:
@@ -421,6 +421,12 @@ class Player:
         self._resume.set()
 
     def close(self) -> None:
+        from rclpy.duration import Duration
+        for pub in self.publishers.values():  # deliver the tail before the node goes
+            try:
+                pub.wait_for_all_acked(Duration(seconds=2.0))
+            except Exception:
+                pass
         try:
             self.node.destroy_node()
         except Exception:
@@ -468,12 +474,32 @@ class Player:
             remaining = target - time.monotonic()
             if remaining <= 0:
                 return True
-            # short final sleeps keep the error well under a millisecond
-            time.sleep(min(remaining, 0.05) if remaining > 0.002 else remaining)
+            time.sleep(min(remaining, 0.05))  # wake-ups overshoot by ~0.1 ms, no more
 
-    def run(self) -> int:
+    def run(self, realtime: bool = False) -> int:
+        import gc
         sys.setswitchinterval(0.0005)  # the prefetch thread must not hold the GIL long
         self._wait_ready()
+        if realtime:
+            self._realtime()
+        # no collector pauses mid-schedule: the loop makes no reference cycles
+        gc_was_enabled = gc.isenabled()
+        gc.disable()
+        try:
+            return self._run()
+        finally:
+            if gc_was_enabled:
+                gc.enable()
+
+    def _realtime(self) -> None:
+        """Round-robin real-time priority for the publishing thread (it sleeps between
+        messages), so a busy machine does not delay wake-ups; needs CAP_SYS_NICE."""
+        try:
+            os.sched_setscheduler(0, os.SCHED_RR, os.sched_param(10))
+        except (AttributeError, OSError) as exc:
+            self.log(f"bag play: --realtime not available here ({exc}); normal priority")
+
+    def _run(self) -> int:
         t_bag0 = self.info.start_ns
         clock_period = 1.0 / self.clock_hz if self.clock_hz > 0 else None
         first = True
@@ -482,6 +508,7 @@ class Player:
             feed: queue.Queue = queue.Queue(maxsize=20000)
             threading.Thread(target=self._prefetch, args=(feed,), daemon=True).start()
             self._shift = 0.0
+            published_before = self.published
             start = time.monotonic() + 0.02
             next_clock = start
             while not self._stop.is_set():
@@ -497,10 +524,12 @@ class Player:
                     next_clock += clock_period
                 if not self._sleep_until(target + self._shift):
                     break
+                self.max_late_s = max(self.max_late_s,
+                                      time.monotonic() - (target + self._shift))
                 self.publishers[topic].publish(data)
                 self.published += 1
-            if self._stop.is_set():
-                break
+            if self._stop.is_set() or self.published == published_before:
+                break  # stopped, or nothing to play (an empty selection never loops)
         return self.published
 
     def _publish_clock(self, start: float, t_bag0: int) -> None:
@@ -538,10 +567,11 @@ def cmd_play(args: argparse.Namespace) -> int:
     print(f"bag play: {args.bag}: {len(player.topics)} topics, {info.duration_s:.2f} s at "
           f"rate {args.rate:g}{' (loop)' if args.loop else ''}", flush=True)
     try:
-        n = player.run()
+        n = player.run(realtime=args.realtime)
     finally:
         player.close()
-    print(f"bag play: published {n} messages", flush=True)
+    print(f"bag play: published {n} messages (worst lateness against the schedule "
+          f"{player.max_late_s * 1e3:.2f} ms)", flush=True)
     return 0
 
 
@@ -601,6 +631,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--delay", type=float, default=0.3,
                    help="s between creating the publishers and the first message "
                         "(discovery; default 0.3)")
+    p.add_argument("--realtime", action="store_true",
+                   help="publish from a SCHED_RR thread (tight timing on a busy machine; "
+                        "needs CAP_SYS_NICE, else a warning)")
     p.add_argument("--wait-for-subscribers", type=float, default=0.0, metavar="S",
                    help="first wait up to S s until every topic has a subscriber")
     p.set_defaults(func=cmd_play)

@@ -94,15 +94,16 @@ def parse_options(pairs: dict[str, str]) -> dict[str, Any]:
 
 def _graph(model: str, arms: bool, options: dict[str, Any]) -> list[NodeSpec]:
     rate = options["rate"]
-    sim = NodeSpec("ballbot_hw_sim", "hw_sim", {
-        "model": model, "map": options["map"], "lockstep": options["lockstep"],
-        "control_rate": rate, "start_legs_down": options["legs_down"]})
-    nodes = [sim, NodeSpec("ballbot_hw_sim", "map_server", {"map": options["map"]})]
-    for exe in CONTROLLERS:
-        nodes.append(NodeSpec("ballbot_control", exe, {"control_rate": rate}))
-    if arms:
-        nodes.append(NodeSpec("ballbot_control", "arm_controller", {"control_rate": rate}))
-    nodes.append(NodeSpec("ballbot_planner", "shape_planner", {"model": model}))
+    nodes = [
+        NodeSpec("ballbot_hw_sim", "hw_sim", {
+            "model": model, "map": options["map"], "lockstep": options["lockstep"],
+            "control_rate": rate, "initial.legs_down": options["legs_down"]}),
+        NodeSpec("ballbot_hw_sim", "map_server", {"map": options["map"]}),
+    ]
+    controllers = CONTROLLERS + (("arm_controller",) if arms else ())
+    for exe in controllers:
+        nodes.append(NodeSpec("ballbot_control", exe, {"control_rate": rate, "model": model}))
+    nodes.append(NodeSpec("ballbot_planner", "shape_planner", {}))
     return nodes
 
 
@@ -123,4 +124,28 @@ def describe(name: str, pairs: dict[str, str] | None = None) -> tuple[list[NodeS
     nodes = DESCRIPTIONS[name][1](options)
     for node in nodes:
         node.params.setdefault("use_sim_time", True)
+        _coerce_to_declared(node)
     return nodes, options
+
+
+def _coerce_to_declared(node: NodeSpec) -> None:
+    """Give each override the type the node declares (a rate of 200 for an int
+    parameter, 200.0 for a float one): rclpy refuses a parameter of another type.
+    Parameters the node does not declare are a bug in this file: refuse them."""
+    from ballbot_dynamics.node_params import node_defaults
+    try:
+        declared = node_defaults(node.package, node.executable)
+    except (FileNotFoundError, ValueError):
+        return  # the node's package is not installed here; nothing to check against
+    for key, value in list(node.params.items()):
+        if key == "use_sim_time":
+            continue
+        if key not in declared:
+            raise ValueError(f"{node.executable} declares no parameter '{key}'")
+        default = declared[key]
+        if isinstance(default, bool) or not isinstance(default, (int, float)):
+            continue
+        if isinstance(default, int) and float(value).is_integer():
+            node.params[key] = int(value)
+        elif isinstance(default, float):
+            node.params[key] = float(value)

@@ -43,9 +43,13 @@ def _param_text(value) -> str:
     return str(value)
 
 
+RECORDER_NODE = "ballbot_recorder"
+
+
 def recorder_argv(out_dir: str) -> list[str]:
     """The rosbag recorder process that ``record:=DIR`` adds."""
-    return [sys.executable, "-m", "ballbot_bringup.bag", "record", "-o", out_dir]
+    from .bag import recorder_command
+    return recorder_command(out_dir)
 
 
 class Launch:
@@ -56,37 +60,61 @@ class Launch:
         self.name = name
         self.nodes, self.options = graph.describe(name, pairs)
         self.group = ProcessGroup(log_dir=log_dir, echo=echo)
+        # The recorder has a group of its own: it starts first (DDS drops what is
+        # published before a subscription matches) and stops last (so it sees the
+        # nodes' final messages).
+        self.recorder = ProcessGroup(log_dir=log_dir, echo=echo)
         self._probe = None
         self._context = None
 
     def start(self, timeout: float = 60.0) -> None:
         argvs = [(spec.name, node_argv(spec)) for spec in self.nodes]  # fail before starting
+        self._start_probe()
+        if self.options.get("record"):
+            self.recorder.start("recorder", recorder_argv(self.options["record"]))
+            self.wait_until_up([RECORDER_NODE], timeout, self.recorder)
         for name, argv in argvs:
             self.group.start(name, argv)
-        if self.options.get("record"):
-            self.group.start("recorder", recorder_argv(self.options["record"]))
         self.wait_until_up([spec.name for spec in self.nodes], timeout)
 
-    def wait_until_up(self, names: list[str], timeout: float) -> None:
+    def _start_probe(self) -> None:
         import rclpy
         self._context = rclpy.Context()
         rclpy.init(context=self._context)
         self._probe = rclpy.create_node("ballbot_launcher", context=self._context,
                                         start_parameter_services=False)
 
+    def wait_until_up(self, names: list[str], timeout: float,
+                      group: ProcessGroup | None = None) -> None:
+        group = group or self.group
+
         def up() -> bool:
             present = {n for n, _ in self._probe.get_node_names_and_namespaces()}
             return set(names) <= present
 
         try:
-            self.group.wait_until(up, timeout, what="nodes " + ", ".join(names), poll=0.1)
+            group.wait_until(up, timeout, what="nodes " + ", ".join(names), poll=0.1)
         except TimeoutError:
             present = {n for n, _ in self._probe.get_node_names_and_namespaces()}
             missing = sorted(set(names) - present)
             raise TimeoutError(f"nodes not up after {timeout:.0f} s: {', '.join(missing)}")
 
+    def wait_any_exit(self, stop: threading.Event):
+        """The first process (node or recorder) that exits, or None once stop is set."""
+        while not stop.is_set():
+            for child in self.group.children + self.recorder.children:
+                if child.returncode is not None:
+                    return child
+            stop.wait(0.1)
+        return None
+
+    def check_alive(self) -> None:
+        self.group.check_alive()
+        self.recorder.check_alive()
+
     def stop(self) -> dict[str, int]:
         codes = self.group.stop()
+        codes.update(self.recorder.stop(timeout=20.0))
         if self._probe is not None:
             self._probe.destroy_node()
             self._context.try_shutdown()
@@ -135,7 +163,7 @@ def main(argv: list[str]) -> int:
         print(f"[launch] {args.name}: {len(launch.nodes)} nodes up "
               f"(ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID', '0')}); Ctrl-C to stop",
               flush=True)
-        dead = launch.group.wait_any_exit(stop_event=stop)
+        dead = launch.wait_any_exit(stop)
     except NotFoundError as exc:
         print(f"ballbot launch: {exc}", file=sys.stderr)
         launch.stop()

@@ -1,0 +1,216 @@
+"""The simulated plant: one compiled RK4 step of the ballbot_dynamics model plus the
+hardware the model leaves out. ROS-free; no equation of motion is written here.
+
+State X = [q (n), qd (n), psi, psid, s (3)]: the model's coordinates and rates, the
+body yaw psi relative to the drive unit and its rate, the three leg positions.
+Constants K (hardware numbers, an input so that one compiled step serves every
+configuration of a model): see ``Plant.constants``.
+Input P = [u (m), Q_b (n), tau_yaw, v_leg (3), F (3), h]:
+  u      the model's actuated generalized forces (ball drive J^T tau, arm torques);
+  Q_b    further generalized forces computed outside (the drive's body-row reaction);
+  tau_yaw yaw motor torque (N m); v_leg leg screw speed commands (m/s);
+  F, h   a disturbance force (N, drive-unit frame) at height h (m) on the body axis.
+
+Dynamics (all generalized forces enter through the model's own mass matrix):
+
+    qdd   = model.forward_dynamics(q, qd, u, friction) + M(q)^-1 (Q_b + Q_c + Q_d + Q_lim)
+    I'zz psidd = tau_yaw + Q_c,psi - D_yv psid - D_yc tanh(psid / eps)
+    s_dot = v_leg, zero while stalled or at a travel limit
+
+* Q_d = J_p(q)^T F: the Jacobian of the body point p = c(q) + R(phi) (0, 0, h), with the
+  ball centre c from ``model.f_position`` and R from ``ballbot_dynamics.kinematics``
+  (the model's own convention), built with CasADi's ``jacobian``.
+* Q_c = sum_i (d height_i / d q)^T N_i: the vertical hoof forces (``legs.py``), N_i a
+  spring-damper on the hoof's penetration into the floor (the screw stalls when the
+  spring force reaches the stall force while extending); through psi they also give a
+  yaw torque. Ball casters: no horizontal hoof forces.
+* Q_lim: joint-limit stops (spring-damper beyond a limit) on the arm joints.
+* Yaw: the model has no yaw; the body yaw psi is integrated alongside with the body's
+  yaw inertia I'zz (model parameter), the yaw motor torque and bearing friction. Its
+  reaction on the drive unit is not modelled (the drive unit does not yaw).
+The whole step (4 RK4 stages) is one CasADi Function compiled to C by
+``ballbot_dynamics.compiled`` (falls back to the CasADi VM without a compiler).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+
+from ballbot_dynamics.compiled import compiled
+from ballbot_dynamics.fastcall import FastFunction
+from ballbot_dynamics.kinematics import body_rotation
+from ballbot_dynamics.lagrange import spd_solve
+
+from .legs import LegGeometry, hoof_heights_expr
+
+__all__ = ["PlantConfig", "Plant", "rz_sym"]
+
+
+def rz_sym(a):
+    c, s = ca.cos(a), ca.sin(a)
+    return ca.vertcat(ca.horzcat(c, -s, 0), ca.horzcat(s, c, 0), ca.horzcat(0, 0, 1))
+
+
+@dataclass(frozen=True)
+class PlantConfig:
+    friction: bool = True
+    yaw_viscous: float = 0.0
+    yaw_coulomb: float = 0.0
+    yaw_smoothing: float = 0.01
+    leg_stiffness: float = 2e5
+    leg_damping: float = 6e3
+    leg_stall_force: float = 600.0
+    arm_lower: tuple = field(default_factory=tuple)
+    arm_upper: tuple = field(default_factory=tuple)
+    arm_limit_stiffness: float = 500.0
+    arm_limit_damping: float = 20.0
+
+
+class Plant:
+    """Layout of X and P and the compiled step X_next, N, heights = step(X, P)."""
+
+    def __init__(self, model, legs: LegGeometry, config: PlantConfig, dt: float):
+        self.model = model
+        self.legs = legs
+        self.config = config
+        self.dt = float(dt)
+        n, m = model.n, model.m
+        self.n, self.m = n, m
+        names = model.q_names
+        self.i_phi_x, self.i_phi_y = names.index("phi_x"), names.index("phi_y")
+        self.i_theta = [names.index("theta_x"), names.index("theta_y")]
+        self.arm_idx = [i for i, nm in enumerate(names) if nm.startswith("arm_")]
+        # X layout
+        self.sl_q = slice(0, n)
+        self.sl_qd = slice(n, 2 * n)
+        self.i_psi, self.i_psid = 2 * n, 2 * n + 1
+        self.sl_s = slice(2 * n + 2, 2 * n + 5)
+        self.nx = 2 * n + 5
+        # P layout
+        self.sl_u = slice(0, m)
+        self.sl_qb = slice(m, m + n)
+        self.i_tau_yaw = m + n
+        self.sl_vleg = slice(m + n + 1, m + n + 4)
+        self.sl_force = slice(m + n + 4, m + n + 7)
+        self.i_height = m + n + 7
+        self.np_ = m + n + 8
+        self.nk = 8 + 2 * max(len(self.arm_idx), 1)
+        self.constants = self._constants()
+        self.function = self._build()
+        self._fast = FastFunction(self.function)
+        # lean direct evaluation for the hot loop (the FastFunction checks every call)
+        self._in = [np.zeros(self.nx), np.zeros(self.np_), self.constants.copy()]
+        self._out = [np.zeros(self.nx), np.zeros(3), np.zeros(3)]
+        self._buf, self._eval = self.function.buffer()
+        for i, a in enumerate(self._in):
+            self._buf.set_arg(i, memoryview(a))
+        for i, a in enumerate(self._out):
+            self._buf.set_res(i, memoryview(a))
+
+    def _constants(self) -> np.ndarray:
+        """K = [k_leg, c_leg, F_stall, D_yv, D_yc, eps_yaw, k_lim, c_lim, lower..., upper...]."""
+        c = self.config
+        na = max(len(self.arm_idx), 1)
+        lower = list(c.arm_lower)[:len(self.arm_idx)] or [0.0]
+        upper = list(c.arm_upper)[:len(self.arm_idx)] or [0.0]
+        if c.yaw_smoothing <= 0:
+            raise ValueError("yaw smoothing must be > 0")
+        K = [c.leg_stiffness, c.leg_damping, c.leg_stall_force, c.yaw_viscous, c.yaw_coulomb,
+             c.yaw_smoothing, c.arm_limit_stiffness, c.arm_limit_damping, *lower, *upper]
+        assert len(K) == 8 + 2 * na
+        return np.asarray(K, float)
+
+    # ------------------------------------------------------------------------------
+    def _forces(self, X, P, K):
+        """Symbolic (qdd, psidd, sdot, N, heights) for state X, input P, constants K."""
+        model, legs = self.model, self.legs
+        k_leg, c_leg, f_stall, d_yv, d_yc, eps_yaw, k_lim, c_lim = (K[i] for i in range(8))
+        na = len(self.arm_idx)
+        n = self.n
+        q, qd = X[self.sl_q], X[self.sl_qd]
+        psi, psid = X[self.i_psi], X[self.i_psid]
+        s = X[self.sl_s]
+        u = P[self.sl_u]
+        vleg = P[self.sl_vleg]
+        R = body_rotation(q[self.i_phi_x], q[self.i_phi_y])
+        Rb = ca.mtimes(R, rz_sym(psi))
+        heights = hoof_heights_expr(legs, Rb, s)
+        # Contact: hoof height h_i(q, psi, s); penetration rate from all rates
+        Qs = ca.vertcat(q, psi, s)
+
+        pen = -heights
+
+        def contact(sdot):
+            hdot = ca.jtimes(heights, Qs, ca.vertcat(qd, psid, sdot))
+            N = k_leg * pen - c_leg * hdot
+            return ca.if_else(pen > 0, ca.fmax(N, 0), 0)
+
+        sdot = []
+        for i in range(3):
+            v = vleg[i]
+            # the screw stalls when the quasi-static load (the contact spring force)
+            # reaches the stall force while extending
+            stalled = ca.logic_and(k_leg * pen[i] >= f_stall, v > 0)
+            at_top = ca.logic_and(s[i] <= 0, v < 0)
+            at_bottom = ca.logic_and(s[i] >= legs.max_length, v > 0)
+            sdot.append(ca.if_else(ca.logic_or(ca.logic_or(stalled, at_top), at_bottom), 0, v))
+        sdot = ca.vertcat(*sdot)
+        N = contact(sdot)
+        dh_dq = ca.jacobian(heights, ca.vertcat(q, psi))      # (3, n + 1)
+        Qc = ca.mtimes(dh_dq.T, N)
+        # Disturbance at the body point on the axis at height h
+        center = ca.vertcat(model.f_position(q), 0)
+        point = center + ca.mtimes(R, ca.vertcat(0, 0, P[self.i_height]))
+        Jp = ca.jacobian(point, q)
+        Qd = ca.mtimes(Jp.T, P[self.sl_force])
+        # Arm joint limits
+        Qlim = ca.SX.zeros(n)
+        for k, i in enumerate(self.arm_idx):
+            lo, hi = K[8 + k], K[8 + na + k]
+            a, ad = q[i], qd[i]
+            over = ca.if_else(a > hi, -k_lim * (a - hi) - c_lim * ad, 0)
+            under = ca.if_else(a < lo, -k_lim * (a - lo) - c_lim * ad, 0)
+            Qlim[i] = over + under
+        Qext = P[self.sl_qb] + Qc[:n] + Qd + Qlim
+        fd = model.f_forward_dynamics_friction if self.config.friction else model.f_forward_dynamics
+        qdd = fd(q, qd, u) + spd_solve(model.f_mass_matrix(q), Qext)
+        izz = float(model.params["I_zz"])
+        yaw_friction = d_yv * psid + d_yc * ca.tanh(psid / eps_yaw)
+        psidd = (P[self.i_tau_yaw] + Qc[n] - yaw_friction) / izz
+        return qdd, psidd, sdot, N, heights
+
+    def _rhs(self, X, P, K):
+        qdd, psidd, sdot, _, _ = self._forces_fn(X, P, K)
+        return ca.vertcat(X[self.sl_qd], qdd, X[self.i_psid], psidd, sdot)
+
+    def _build(self) -> ca.Function:
+        X = ca.SX.sym("X", self.nx)
+        P = ca.SX.sym("P", self.np_)
+        K = ca.SX.sym("K", self.nk)
+        # Derivatives (jtimes/jacobian) need pure symbols: wrap the forces once, then
+        # call the wrapper (inlined) at the RK4 stage points.
+        self._forces_fn = ca.Function("plant_forces", [X, P, K], list(self._forces(X, P, K)))
+        h = self.dt
+        k1 = self._rhs(X, P, K)
+        k2 = self._rhs(X + 0.5 * h * k1, P, K)
+        k3 = self._rhs(X + 0.5 * h * k2, P, K)
+        k4 = self._rhs(X + h * k3, P, K)
+        Xn = X + (h / 6.0) * (k1 + 2 * k2 + 2 * k3 + k4)
+        s = ca.fmin(ca.fmax(Xn[self.sl_s], 0), self.legs.max_length)
+        Xn = ca.vertcat(Xn[:self.sl_s.start], s)
+        _, _, _, N, heights = self._forces_fn(X, P, K)
+        cse = getattr(ca, "cse", lambda e: e)
+        tag = f"{self.model.name}_plant_{int(round(h * 1e9))}ns_{'fr' if self.config.friction else 'nofr'}"
+        f = ca.Function(tag, [X, P, K], [cse(ca.densify(Xn)), cse(ca.densify(N)),
+                                         cse(ca.densify(heights))],
+                        ["X", "P", "K"], ["X_next", "N", "heights"])
+        return compiled(f)
+
+    def step(self, X: np.ndarray, P: np.ndarray):
+        """(X_next, N (3,), hoof heights (3,) at X); fresh arrays."""
+        self._in[0][:] = X
+        self._in[1][:] = P
+        self._eval()
+        return self._out[0].copy(), self._out[1].copy(), self._out[2].copy()

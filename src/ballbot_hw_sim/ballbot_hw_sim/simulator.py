@@ -1,0 +1,606 @@
+"""The simulated ballbot hardware, ROS-free: the Simulator class.
+
+It integrates the ``ballbot_dynamics`` model (``ballbot_3d`` or ``ballbot_3d_arms``)
+with the plant of ``plant.py`` at ``physics_rate``, holds the commands of one control
+period, validates them, and produces the sensors of every control tick. Simulated time
+is an integer physics tick count; stamps are ``control tick x control period`` in ns.
+
+Frames: the model's coordinates are in the drive-unit frame, whose heading is fixed at
+the reset yaw ``yaw0`` (the drive unit does not yaw). The map-frame ball centre is
+``(x0, y0) + Rz(yaw0) c(q)``; the body's heading is ``yaw0 + psi``.
+
+Commands (validated; refused ones are never integrated, see ``CommandResult``):
+* ball motor currents (4, A) [x_pos, x_neg, y_pos, y_neg], saturated at ``max_current``,
+  mapped by ``ballbot_dynamics.drive``: pair torques tau = K_t (i_a + i_b) / 2, generalized
+  forces [J, J_phi]^T tau (``drive_jacobian_full``; the J_phi body-row part only with
+  ``drive.body_reaction``);
+* yaw torque (N m), saturated at ``yaw.max_torque``;
+* leg speeds (3, m/s), saturated at ``legs.max_speed``;
+* arm torques (by joint name, N m), saturated at ``arms.max_torque``.
+
+Safety: the watchdog fires when no valid ball command arrived for ``watchdog_timeout``
+(simulated): all motors off, the legs deploy (extend at ``deploy_speed`` until their
+hoof switch closes); a new valid ball command clears it. A fall (body lean beyond
+``fall_angle``) is latched until reset: motors off and the robot frozen where it fell
+(the simple lying-on-the-floor model). ``status`` is ``ok``, ``watchdog`` or ``fallen``.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Mapping, Sequence
+
+import casadi as ca
+import numpy as np
+
+from ballbot_dynamics import drive, load_model
+from ballbot_dynamics.fastcall import FastFunction
+from ballbot_dynamics.kinematics import body_angular_velocity, body_rotation
+from ballbot_dynamics.node_params import node_defaults
+
+from . import legs as legs_mod
+from .laser import Laser, LaserConfig
+from .maps import OccupancyMap, load_map
+from .obstacles import Obstacle, ObstacleSet
+from .plant import Plant, PlantConfig, rz_sym
+from .sensors import ImuConfig, ImuModel, ImuReading, quantize_each, rot_z
+
+__all__ = ["Simulator", "CommandResult", "Measurement", "default_config", "ARM_JOINTS",
+           "MODELS", "STATUS_OK", "STATUS_WATCHDOG", "STATUS_FALLEN"]
+
+PACKAGE = "ballbot_hw_sim"
+MODELS = ("ballbot_3d", "ballbot_3d_arms")
+ARM_JOINTS = ("arm_left_1", "arm_left_2", "arm_right_1", "arm_right_2")
+STATUS_OK, STATUS_WATCHDOG, STATUS_FALLEN = "ok", "watchdog", "fallen"
+
+
+def default_config(overrides: Mapping[str, Any] | None = None) -> dict:
+    """The flattened ``hw_sim`` parameters of config/hw_sim.yaml, updated by ``overrides``."""
+    cfg = node_defaults(PACKAGE, "hw_sim")
+    for key, value in (overrides or {}).items():
+        if key not in cfg:
+            raise KeyError(f"unknown hw_sim parameter {key!r}")
+        cfg[key] = value
+    return cfg
+
+
+@dataclass
+class CommandResult:
+    """Outcome of a command: ``accepted`` False means refused (not integrated)."""
+    accepted: bool
+    saturated: bool = False
+    message: str = ""
+
+
+@dataclass
+class Measurement:
+    """Everything the sensors give at one control tick (plus the ground truth)."""
+    tick: int                          # control tick k
+    stamp_ns: int
+    imu: ImuReading
+    joint_names: list[str]
+    joint_position: np.ndarray
+    joint_velocity: np.ndarray
+    joint_effort: np.ndarray
+    hoof_contact: np.ndarray           # bool (3,)
+    scan: np.ndarray | None            # ranges, on laser ticks only
+    truth: dict = field(default_factory=dict)
+
+
+def _finite(values) -> bool:
+    try:
+        arr = np.asarray(values, dtype=float)
+    except (TypeError, ValueError):
+        return False
+    return bool(np.all(np.isfinite(arr)))
+
+
+class Simulator:
+    """Fixed-step simulation of the ballbot hardware (see module docstring)."""
+
+    def __init__(self, config: Mapping[str, Any] | None = None, grid: OccupancyMap | None = None,
+                 load_grid: bool = True):
+        cfg = default_config() if config is None else dict(config)
+        self.cfg = cfg
+        model_name = cfg["model"]
+        if model_name not in MODELS:
+            raise ValueError(f"model must be one of {MODELS}, got {model_name!r}")
+        physics_rate, control_rate = int(cfg["physics_rate"]), int(cfg["control_rate"])
+        if physics_rate <= 0 or control_rate <= 0 or physics_rate % control_rate:
+            raise ValueError("physics_rate must be a positive multiple of control_rate")
+        if 1_000_000_000 % physics_rate:
+            raise ValueError("physics_rate must divide 1e9 (integer-nanosecond ticks)")
+        self.physics_rate, self.control_rate = physics_rate, control_rate
+        self.dt = 1.0 / physics_rate
+        self.dt_ns = 1_000_000_000 // physics_rate
+        self.substeps = physics_rate // control_rate
+        self.control_period_ns = self.dt_ns * self.substeps
+        laser_rate = float(cfg["laser.rate"])
+        ratio = control_rate / laser_rate if laser_rate > 0 else 0
+        if laser_rate <= 0 or abs(ratio - round(ratio)) > 1e-9:
+            raise ValueError("laser.rate must divide control_rate")
+        self.laser_every = int(round(ratio))
+
+        smoothing = float(cfg["coulomb_smoothing"])
+        self.model = load_model(model_name, {"coulomb_smoothing": smoothing})
+        self.params = self.model.params
+        self.has_arms = model_name == "ballbot_3d_arms"
+        self.leg_geometry = legs_mod.LegGeometry(
+            azimuths=tuple(float(a) for a in cfg["legs.azimuths"]),
+            attach_radius=float(cfg["legs.attach_radius"]),
+            attach_height=float(cfg["legs.attach_height"]), splay=float(cfg["legs.splay"]),
+            max_length=float(cfg["legs.max_length"]), ball_radius=float(self.params["r"]))
+        plant_cfg = PlantConfig(
+            friction=bool(cfg["friction"]), yaw_viscous=float(cfg["yaw.viscous"]),
+            yaw_coulomb=float(cfg["yaw.coulomb"]), yaw_smoothing=float(cfg["yaw.smoothing"]),
+            leg_stiffness=float(cfg["legs.stiffness"]), leg_damping=float(cfg["legs.damping"]),
+            leg_stall_force=float(cfg["legs.stall_force"]),
+            arm_lower=tuple(float(v) for v in cfg["arms.lower"]),
+            arm_upper=tuple(float(v) for v in cfg["arms.upper"]),
+            arm_limit_stiffness=float(cfg["arms.limit_stiffness"]),
+            arm_limit_damping=float(cfg["arms.limit_damping"]))
+        self.plant = Plant(self.model, self.leg_geometry, plant_cfg, self.dt)
+        self._build_sensor_function()
+
+        self.imu = ImuModel(ImuConfig(
+            orientation_noise=float(cfg["imu.orientation_noise"]),
+            orientation_bias=tuple(cfg["imu.orientation_bias"]),
+            gyro_noise=float(cfg["imu.gyro_noise"]), gyro_bias=tuple(cfg["imu.gyro_bias"]),
+            accel_noise=float(cfg["imu.accel_noise"]), accel_bias=tuple(cfg["imu.accel_bias"])))
+        if grid is None and load_grid and cfg.get("map"):
+            grid = load_map(cfg["map"])
+        self.grid = grid
+        self.laser = Laser(LaserConfig(
+            angle_min=float(cfg["laser.angle_min"]), angle_max=float(cfg["laser.angle_max"]),
+            angle_increment=float(cfg["laser.angle_increment"]),
+            range_min=float(cfg["laser.range_min"]), range_max=float(cfg["laser.range_max"]),
+            noise=float(cfg["laser.noise"])), grid)
+        self.obstacles = ObstacleSet()
+        self.joint_names = ["ball_x", "ball_y", "yaw", "leg_1", "leg_2", "leg_3"]
+        if self.has_arms:
+            self.joint_names += list(ARM_JOINTS)
+            self.arm_q_idx = [self.model.q_names.index(nm) for nm in ARM_JOINTS]
+            self.arm_u_idx = [int(np.nonzero(self.model.B[i])[0][0]) for i in self.arm_q_idx]
+        self.theta_u_idx = [int(np.nonzero(self.model.B[i])[0][0]) for i in self.plant.i_theta]
+
+        self._watchdog_ticks = int(round(float(cfg["safety.watchdog_timeout"]) * physics_rate))
+        self._cos_fall = math.cos(float(cfg["safety.fall_angle"]))
+        self._deploy_speed = float(cfg["legs.deploy_speed"])
+        self._switch_travel = float(cfg["legs.switch_travel"])
+        self._body_reaction = bool(cfg["drive.body_reaction"])
+        self._zero4 = np.zeros(4)
+        self._drive_currents = None
+        self._drive_forces = None
+        p = self.params
+        self._weight = (p["m_b"] + p["m_w"] + (2 * p["m_a"] if self.has_arms else 0.0)) * p["g"]
+        self._liftoff = False
+        self.tick = 0                  # physics ticks since start (never reset)
+        self.seed(int(cfg["seed"]))
+        self.reset(cfg["initial.x"], cfg["initial.y"], cfg["initial.yaw"], cfg["initial.roll"],
+                   cfg["initial.pitch"], cfg["initial.legs_down"])
+
+    # -- construction helpers -----------------------------------------------------------
+    def _build_sensor_function(self) -> None:
+        """CasADi kinematics of the sensors from the model's conventions (kinematics.py)."""
+        model, n = self.model, self.model.n
+        q, qd, qdd = ca.SX.sym("q", n), ca.SX.sym("qd", n), ca.SX.sym("qdd", n)
+        psi, psid, psidd = ca.SX.sym("psi"), ca.SX.sym("psid"), ca.SX.sym("psidd")
+        Q, QD, QDD = ca.vertcat(q, psi), ca.vertcat(qd, psid), ca.vertcat(qdd, psidd)
+        R = body_rotation(q[self.plant.i_phi_x], q[self.plant.i_phi_y])
+        Rb = ca.mtimes(R, rz_sym(psi))
+        center = ca.vertcat(model.f_position(q), 0)
+        imu = center + ca.mtimes(Rb, ca.DM([0, 0, float(self.cfg["imu.height"])]))
+        J = ca.jacobian(imu, Q)
+        v = ca.mtimes(J, QD)
+        a = ca.jtimes(v, Q, QD) + ca.mtimes(J, QDD)
+        g = float(self.params["g"])
+        f_body = ca.mtimes(Rb.T, a + ca.DM([0, 0, g]))
+        w_body = body_angular_velocity(Rb, Q, QD)
+        r = float(self.params["r"])
+        laser = center + ca.mtimes(Rb, ca.DM([float(self.cfg["laser.forward"]), 0,
+                                              float(self.cfg["laser.height"]) - r]))
+        vc = ca.jtimes(center, q, qd)
+        self._sensor_f = ca.Function(
+            "hw_sim_sensors", [q, qd, qdd, psi, psid, psidd],
+            [ca.densify(ca.reshape(Rb, 9, 1)), ca.densify(w_body), ca.densify(f_body),
+             ca.densify(laser), ca.densify(center), ca.densify(vc)])
+        self._sensors = FastFunction(self._sensor_f)
+
+    def seed(self, seed: int) -> None:
+        """Reseed every noise source (IMU and laser use separate streams)."""
+        ss = np.random.SeedSequence(int(seed))
+        imu_seed, laser_seed = ss.spawn(2)
+        if hasattr(self, "imu"):
+            self.imu.rng = np.random.default_rng(imu_seed)
+            self.laser.rng = np.random.default_rng(laser_seed)
+        self._seed_sequences = (imu_seed, laser_seed)
+
+    # -- state ------------------------------------------------------------------------
+    def reset(self, x: float = 0.0, y: float = 0.0, yaw: float = 0.0, roll: float = 0.0,
+              pitch: float = 0.0, legs_down: bool = True) -> CommandResult:
+        """Put the robot at (x, y, yaw) in the map, body lean (roll, pitch), at rest."""
+        values = dict(x=x, y=y, yaw=yaw, roll=roll, pitch=pitch)
+        for key, value in values.items():
+            if not _finite([value]):
+                return CommandResult(False, message=f"reset: {key} must be finite, got {value!r}")
+        fall = float(self.cfg["safety.fall_angle"])
+        if math.acos(max(-1.0, min(1.0, math.cos(roll) * math.cos(pitch)))) >= fall:
+            return CommandResult(False, message=f"reset: lean beyond the fall angle {fall:.3f} rad")
+        lengths = np.zeros(3)
+        if legs_down:
+            lengths = legs_mod.touch_lengths(self.leg_geometry, roll, pitch)
+            if np.any(lengths < 0.0) or np.any(lengths > self.leg_geometry.max_length):
+                return CommandResult(False, message=f"reset: the legs cannot reach the floor "
+                                                    f"at roll {roll}, pitch {pitch} (need {lengths})")
+        n = self.model.n
+        X = np.zeros(self.plant.nx)
+        X[self.plant.i_phi_x] = roll
+        X[self.plant.i_phi_y] = pitch
+        X[self.plant.sl_s] = lengths
+        # ball angles that put the ball centre at the drive frame's origin (c is r theta
+        # plus a lean term, linear in theta with slope r)
+        X[self.plant.i_theta] -= self.model.position(X[:n]) / float(self.params["r"])
+        self.X = X
+        self.x0, self.y0, self.yaw0 = float(x), float(y), float(yaw)
+        self.qdd = np.zeros(n)
+        self.psidd = 0.0
+        self.currents = np.zeros(4)
+        self.tau_yaw = 0.0
+        self.v_leg = np.zeros(3)
+        self.arm_torque = np.zeros(4)
+        self.applied = dict(currents=np.zeros(4), tau_yaw=0.0, v_leg=np.zeros(3),
+                            arm_torque=np.zeros(4))
+        self.last_ball_cmd_tick = self.tick
+        self.watchdog = False
+        self.fallen = False
+        self.events: list[tuple[str, str]] = []     # (level, text) since last take_events()
+        self.push_force = np.zeros(3)
+        self.push_height = 0.0
+        self.push_ticks_left = 0
+        self.N, self.heights = np.zeros(3), np.zeros(3)
+        _, self.N, self.heights = self.plant.step(self.X, self._input_vector(np.zeros(self.model.m),
+                                                                               np.zeros(self.model.n)))
+        self._prev_encoders = None
+        self.measurement = self._measure()
+        return CommandResult(True, message="reset")
+
+    @property
+    def q(self) -> np.ndarray:
+        return self.X[self.plant.sl_q]
+
+    @property
+    def qd(self) -> np.ndarray:
+        return self.X[self.plant.sl_qd]
+
+    @property
+    def psi(self) -> float:
+        return float(self.X[self.plant.i_psi])
+
+    @property
+    def leg_positions(self) -> np.ndarray:
+        return self.X[self.plant.sl_s].copy()
+
+    @property
+    def time(self) -> float:
+        return self.tick * self.dt
+
+    @property
+    def control_tick(self) -> int:
+        return self.tick // self.substeps
+
+    @property
+    def stamp_ns(self) -> int:
+        return self.control_tick * self.control_period_ns
+
+    @property
+    def status(self) -> str:
+        if self.fallen:
+            return STATUS_FALLEN
+        return STATUS_WATCHDOG if self.watchdog else STATUS_OK
+
+    @property
+    def hoof_contact(self) -> np.ndarray:
+        return self.heights <= self._switch_travel
+
+    def lean_angle(self) -> float:
+        """Angle (rad) between the body axis and the vertical."""
+        c = math.cos(self.q[self.plant.i_phi_x]) * math.cos(self.q[self.plant.i_phi_y])
+        return math.acos(max(-1.0, min(1.0, c)))
+
+    def take_events(self) -> list[tuple[str, str]]:
+        """Events (level 'warn'|'error'|'info', text) since the last call."""
+        events, self.events = self.events, []
+        return events
+
+    # -- commands -----------------------------------------------------------------------
+    def _event(self, level: str, text: str) -> None:
+        self.events.append((level, text))
+        if len(self.events) > 200:              # nobody collects them: keep the newest
+            del self.events[:100]
+
+    def _saturate(self, values, limit: float, what: str) -> tuple[np.ndarray, bool]:
+        arr = np.asarray(values, float)
+        clipped = np.clip(arr, -limit, limit)
+        saturated = bool(np.any(clipped != arr))
+        if saturated:
+            self._event("warn", f"{what} saturated at +-{limit:g}: {arr.tolist()}")
+        return clipped, saturated
+
+    def _refuse(self, text: str) -> CommandResult:
+        self._event("error", text)
+        return CommandResult(False, message=text)
+
+    def set_ball_currents(self, currents: Sequence[float]) -> CommandResult:
+        """Four motor currents (A); refused unless four finite values; saturated."""
+        try:
+            arr = np.asarray(currents, dtype=float).reshape(-1)
+        except (TypeError, ValueError):
+            return self._refuse(f"ball_motor_cmd refused: not numbers: {currents!r}")
+        if arr.size != 4:
+            return self._refuse(f"ball_motor_cmd refused: expected 4 currents, got {arr.size}")
+        if not np.all(np.isfinite(arr)):
+            return self._refuse(f"ball_motor_cmd refused: non-finite currents {arr.tolist()}")
+        self.currents, sat = self._saturate(arr, float(self.cfg["drive.max_current"]),
+                                            "ball_motor_cmd currents")
+        self.last_ball_cmd_tick = self.tick
+        if self.watchdog and not self.fallen:
+            self.watchdog = False
+            self.events.append(("info", "watchdog cleared: ball commands resumed"))
+        return CommandResult(True, sat)
+
+    def set_yaw_torque(self, torque: float) -> CommandResult:
+        if not _finite([torque]) or np.size(torque) != 1:
+            return self._refuse(f"yaw_cmd refused: non-finite torque {torque!r}")
+        value, sat = self._saturate([float(torque)], float(self.cfg["yaw.max_torque"]), "yaw_cmd torque")
+        self.tau_yaw = float(value[0])
+        return CommandResult(True, sat)
+
+    def set_leg_velocities(self, velocities: Sequence[float]) -> CommandResult:
+        try:
+            arr = np.asarray(velocities, dtype=float).reshape(-1)
+        except (TypeError, ValueError):
+            return self._refuse(f"leg_cmd refused: not numbers: {velocities!r}")
+        if arr.size != 3 or not np.all(np.isfinite(arr)):
+            return self._refuse(f"leg_cmd refused: expected 3 finite speeds, got {arr.tolist()}")
+        self.v_leg, sat = self._saturate(arr, float(self.cfg["legs.max_speed"]), "leg_cmd speeds")
+        return CommandResult(True, sat)
+
+    def set_arm_torques(self, names: Sequence[str], efforts: Sequence[float]) -> CommandResult:
+        if not self.has_arms:
+            return self._refuse("arm_cmd refused: the simulated model has no arms")
+        names = list(names)
+        try:
+            arr = np.asarray(efforts, dtype=float).reshape(-1)
+        except (TypeError, ValueError):
+            return self._refuse(f"arm_cmd refused: not numbers: {efforts!r}")
+        if len(names) != arr.size:
+            return self._refuse(f"arm_cmd refused: {len(names)} names but {arr.size} efforts")
+        unknown = [nm for nm in names if nm not in ARM_JOINTS]
+        if unknown or len(set(names)) != len(names):
+            return self._refuse(f"arm_cmd refused: unknown or repeated joints {names}")
+        if not np.all(np.isfinite(arr)):
+            return self._refuse(f"arm_cmd refused: non-finite efforts {arr.tolist()}")
+        arr, sat = self._saturate(arr, float(self.cfg["arms.max_torque"]), "arm_cmd efforts")
+        torque = self.arm_torque.copy()
+        for nm, value in zip(names, arr):
+            torque[ARM_JOINTS.index(nm)] = value
+        self.arm_torque = torque
+        return CommandResult(True, sat)
+
+    def apply_disturbance(self, force_x: float, force_y: float, duration: float,
+                          height: float = 0.0) -> CommandResult:
+        """Push the body with (force_x, force_y) N (map frame) for ``duration`` s.
+
+        ``height``: m above the ball centre along the body axis, 0 = the body CoM
+        height ``l``. Starts with the next physics step; replaces an active push.
+        """
+        if not _finite([force_x, force_y, duration, height]):
+            return CommandResult(False, message="apply_disturbance: values must be finite")
+        fmax = float(self.cfg["disturbance.max_force"])
+        if math.hypot(force_x, force_y) > fmax:
+            return CommandResult(False, message=f"apply_disturbance: |F| above {fmax:g} N")
+        if not 0.0 < duration <= float(self.cfg["disturbance.max_duration"]):
+            return CommandResult(False, message=f"apply_disturbance: duration must be in "
+                                                f"(0, {self.cfg['disturbance.max_duration']}] s")
+        if not 0.0 <= height <= float(self.cfg["disturbance.max_height"]):
+            return CommandResult(False, message=f"apply_disturbance: height must be in "
+                                                f"[0, {self.cfg['disturbance.max_height']}] m")
+        if self.fallen:
+            return CommandResult(False, message="apply_disturbance: the robot has fallen (reset it)")
+        ticks = max(1, int(round(duration * self.physics_rate)))
+        c, s = math.cos(self.yaw0), math.sin(self.yaw0)
+        # map frame -> drive-unit frame
+        self.push_force = np.array([c * force_x + s * force_y, -s * force_x + c * force_y, 0.0])
+        self.push_height = float(height) if height > 0.0 else float(self.params["l"])
+        replaced = self.push_ticks_left > 0
+        self.push_ticks_left = ticks
+        return CommandResult(True, message=f"pushing ({force_x:g}, {force_y:g}) N for "
+                                           f"{ticks * self.dt:g} s at {self.push_height:g} m"
+                                           + (" (replaced the active push)" if replaced else ""))
+
+    def set_obstacles(self, obstacles: Sequence[Obstacle]) -> CommandResult:
+        """Replace the dynamic obstacles; positions are taken as of now."""
+        stamped = [Obstacle(**{**o.__dict__, "t0": self.time}) for o in obstacles]
+        try:
+            self.obstacles.replace(stamped)
+        except ValueError as exc:
+            return CommandResult(False, message=f"set_obstacles: {exc}")
+        return CommandResult(True, message=f"{len(stamped)} obstacles set")
+
+    # -- integration ----------------------------------------------------------------
+    def _input_vector(self, u: np.ndarray, qb: np.ndarray) -> np.ndarray:
+        pl = self.plant
+        P = np.zeros(pl.np_)
+        P[pl.sl_u] = u
+        P[pl.sl_qb] = qb
+        P[pl.i_tau_yaw] = self.applied["tau_yaw"]
+        P[pl.sl_vleg] = self.applied["v_leg"]
+        if self.push_ticks_left > 0:
+            P[pl.sl_force] = self.push_force
+            P[pl.i_height] = self.push_height
+        return P
+
+    def _physics_tick(self) -> None:
+        pl = self.plant
+        if self.fallen:
+            self.tick += 1
+            return
+        if not self.watchdog and self.tick - self.last_ball_cmd_tick >= self._watchdog_ticks:
+            self.watchdog = True
+            self.events.append(("error", f"watchdog: no ball motor command for "
+                                         f"{(self.tick - self.last_ball_cmd_tick) * self.dt:.3f} s: "
+                                         f"motors off, legs deploying"))
+        if self.watchdog:
+            currents = self._zero4
+            tau_yaw, arm = 0.0, self._zero4
+            v_leg = np.where(self.hoof_contact, 0.0, self._deploy_speed)
+        else:
+            currents, tau_yaw, arm, v_leg = self.currents, self.tau_yaw, self.arm_torque, self.v_leg
+        self.applied = dict(currents=currents, tau_yaw=tau_yaw, v_leg=v_leg, arm_torque=arm)
+        if (currents is not self._drive_currents or self.tick % self.substeps == 0
+                or self._drive_forces is None):
+            self._drive_currents = currents
+            self._drive_forces = self._drive_generalized_forces(currents)
+        u, qb = self._drive_forces
+        u = u.copy()
+        if self.has_arms:
+            u[self.arm_u_idx] = arm
+        P = self._input_vector(u, qb)
+        X = self.X
+        qd_before = X[pl.sl_qd].copy()
+        psid_before = X[pl.i_psid]
+        X, self.N, self.heights = pl.step(X, P)
+        self.X = X
+        self.qdd = (X[pl.sl_qd] - qd_before) * self.physics_rate
+        self.psidd = (X[pl.i_psid] - psid_before) * self.physics_rate
+        self.tick += 1
+        if self.push_ticks_left > 0:
+            self.push_ticks_left -= 1
+        if math.cos(X[pl.i_phi_x]) * math.cos(X[pl.i_phi_y]) < self._cos_fall:
+            self.fallen = True
+            self.X[pl.sl_qd] = 0.0
+            self.X[pl.i_psid] = 0.0
+            self.qdd[:] = 0.0
+            self.psidd = 0.0
+            self.push_ticks_left = 0
+            self.events.append(("error", f"fallen: body lean {math.degrees(self.lean_angle()):.1f} "
+                                         f"deg beyond {math.degrees(float(self.cfg['safety.fall_angle'])):.1f} "
+                                         f"deg at t = {self.time:.3f} s; motors off"))
+
+    def _drive_generalized_forces(self, currents) -> tuple[np.ndarray, np.ndarray]:
+        """(u, Q_b) of the four-roller drive (ballbot_dynamics.drive) at the current body
+        angles: pair torques, then virtual work through [J, J_phi]. Evaluated at the
+        start of each control period (the amplifiers get one command per period) and
+        held over its physics steps: J changes by O(phi phi' dt), below 1e-4 relative."""
+        pl = self.plant
+        u = np.zeros(self.model.m)
+        qb = np.zeros(self.model.n)
+        if currents is self._zero4 or not np.any(currents):
+            return u, qb
+        q = self.X[pl.sl_q]
+        tx, ty = drive.currents_to_ball_torques(currents, self.params)
+        Jfull = drive.drive_jacobian_full(q[pl.i_phi_x], q[pl.i_phi_y])      # (2, 4)
+        Q4 = Jfull.T @ np.array([tx, ty])          # on [theta_x, theta_y, phi_x, phi_y]
+        u[self.theta_u_idx] = Q4[:2]
+        if self._body_reaction:
+            qb[pl.i_phi_x] = Q4[2]
+            qb[pl.i_phi_y] = Q4[3]
+        return u, qb
+
+    def _check_liftoff(self) -> None:
+        """Warn when the hoofs push harder than the robot weighs: the ball would lift off
+        the floor, which the model (ball always on the floor) cannot represent."""
+        total = float(np.sum(self.N))
+        if total > self._weight and not self._liftoff:
+            self._liftoff = True
+            self._event("warn", f"hoof forces {total:.0f} N exceed the robot's weight "
+                                f"{self._weight:.0f} N: the ball would lift off (not modelled; "
+                                f"set the legs consistently, e.g. with K_leg)")
+        elif total < 0.9 * self._weight:
+            self._liftoff = False
+
+    def _check_finite(self) -> None:
+        if not np.all(np.isfinite(self.X)):
+            raise FloatingPointError(f"simulation diverged at t = {self.time:.3f} s")
+
+    def step(self, ticks: int = 1) -> None:
+        """Advance ``ticks`` physics steps (no sensor update)."""
+        for _ in range(int(ticks)):
+            self._physics_tick()
+        self._check_finite()
+
+    def step_control(self) -> Measurement:
+        """Advance one control period and return the sensors of the new control tick."""
+        for _ in range(self.substeps):
+            self._physics_tick()
+        self._check_finite()
+        self._check_liftoff()
+        self.measurement = self._measure()
+        return self.measurement
+
+    # -- sensors ------------------------------------------------------------------------
+    def kinematics(self) -> dict:
+        """True body rotation (drive frame), rates, IMU specific force, laser position."""
+        pl = self.plant
+        Rb, w, f, laser, center, vc = self._sensors(self.q, self.qd, self.qdd, self.psi,
+                                                    self.X[pl.i_psid], self.psidd)
+        return dict(R_db=Rb.reshape(3, 3, order="F"), omega_body=w, specific_force=f,
+                    laser=laser, center=center, center_velocity=vc)
+
+    def _measure(self) -> Measurement:
+        pl = self.plant
+        kin = self.kinematics()
+        Rz0 = rot_z(self.yaw0)
+        R_wb = Rz0 @ kin["R_db"]
+        imu = self.imu.measure(R_wb, kin["omega_body"], kin["specific_force"])
+        enc = self.cfg
+        q, qd = self.q, self.qd
+        positions = [q[pl.i_theta[0]], q[pl.i_theta[1]], self.psi, *self.leg_positions]
+        resolutions = [enc["encoders.ball_resolution"]] * 2 + [enc["encoders.yaw_resolution"]] \
+            + [enc["encoders.leg_resolution"]] * 3
+        efforts = [*drive.currents_to_ball_torques(self.applied["currents"], self.params),
+                   self.applied["tau_yaw"], *self.N]
+        if self.has_arms:
+            positions += [q[i] for i in self.arm_q_idx]
+            resolutions += [enc["encoders.arm_resolution"]] * 4
+            efforts += list(self.applied["arm_torque"])
+        pos = quantize_each(np.array(positions, float), np.array(resolutions, float))
+        period = self.substeps * self.dt
+        vel = np.zeros_like(pos) if self._prev_encoders is None else (pos - self._prev_encoders) / period
+        self._prev_encoders = pos
+        k = self.control_tick
+        scan = None
+        if k % self.laser_every == 0:
+            lx, ly = self._to_map(kin["laser"][0], kin["laser"][1])
+            t = self.time
+            scan = self.laser.scan(lx, ly, self.yaw0 + self.psi, self.obstacles.circles(t),
+                                   self.obstacles.boxes(t))
+        return Measurement(tick=k, stamp_ns=self.stamp_ns, imu=imu, joint_names=list(self.joint_names),
+                           joint_position=pos, joint_velocity=vel, joint_effort=np.array(efforts, float),
+                           hoof_contact=self.hoof_contact.copy(), scan=scan, truth=self.ground_truth(kin))
+
+    def _to_map(self, x: float, y: float) -> tuple[float, float]:
+        c, s = math.cos(self.yaw0), math.sin(self.yaw0)
+        return self.x0 + c * x - s * y, self.y0 + s * x + c * y
+
+    def ground_truth(self, kin: dict | None = None) -> dict:
+        """True state in the map frame (ball centre, velocities, body lean, yaw, legs)."""
+        pl = self.plant
+        kin = kin or self.kinematics()
+        cx, cy = kin["center"][0], kin["center"][1]
+        vx, vy = kin["center_velocity"][0], kin["center_velocity"][1]
+        c, s = math.cos(self.yaw0), math.sin(self.yaw0)
+        q, qd = self.q, self.qd
+        out = dict(x=self.x0 + c * cx - s * cy, y=self.y0 + s * cx + c * cy,
+                   vx=c * vx - s * vy, vy=s * vx + c * vy,
+                   heading=self.yaw0 + self.psi, yaw_rate=float(self.X[pl.i_psid]), psi=self.psi,
+                   roll=float(q[pl.i_phi_x]), pitch=float(q[pl.i_phi_y]),
+                   roll_rate=float(qd[pl.i_phi_x]), pitch_rate=float(qd[pl.i_phi_y]),
+                   theta_x=float(q[pl.i_theta[0]]), theta_y=float(q[pl.i_theta[1]]),
+                   theta_x_rate=float(qd[pl.i_theta[0]]), theta_y_rate=float(qd[pl.i_theta[1]]),
+                   legs=self.leg_positions, hoof_contact=self.hoof_contact.copy(),
+                   omega_body=kin["omega_body"], z=float(self.params["r"]))
+        if self.has_arms:
+            out["arms"] = np.array([q[i] for i in self.arm_q_idx])
+            out["arm_rates"] = np.array([qd[i] for i in self.arm_q_idx])
+        return out

@@ -1,0 +1,88 @@
+# hw_sim: simulated CMU ballbot hardware (thesis 3.2). Robot hardware numbers that are
+# not model parameters live here; the model's numbers (masses, inertias, r, l, friction,
+# K_t, I'zz) come only from ballbot_dynamics.load_params. Numbers marked "assumed" are
+# not given in the thesis. Angles in rad, lengths in m, times in s (simulated time
+# unless said "wall").
+hw_sim:
+  ros__parameters:
+    model: ballbot_3d            # ballbot_3d | ballbot_3d_arms
+    map: lab                     # map name (ballbot_hw_sim/maps/<name>.yaml) or YAML path, for the laser
+    seed: 0                      # noise seed; same seed + lockstep = same result
+    physics_rate: 1000           # Hz, fixed-step RK4 rate
+    control_rate: 200            # Hz, sensor publication and command period
+    real_time_factor: 1.0        # real-time mode: simulated seconds per wall second
+    lockstep: false              # advance a control period only when its commands arrived
+    lockstep_topics: [ball_motor_cmd, yaw_cmd, leg_cmd, arm_cmd]
+    lockstep_timeout: 0.5        # wall s to wait for a tick's commands, then go on
+    lockstep_start_timeout: 5.0  # wall s to wait at tick 0 for publishers of all lockstep topics
+    friction: true               # ball friction D_c, D_v of the model (eq. 3.6)
+    coulomb_smoothing: 0.01      # rad/s, tanh width of the Coulomb sign (numerical, 0 = exact sign)
+    diagnostics_period: 1.0      # s between periodic diagnostics (events are published at once)
+    initial:                     # state at start-up (as hw_sim/reset)
+      x: 0.5
+      y: 0.5
+      yaw: 0.0
+      roll: 0.0
+      pitch: 0.0
+      legs_down: true
+    drive:
+      max_current: 20.0          # A, per roller motor amplifier limit (assumed)
+      body_reaction: true        # apply the drive's second-order reaction on the body rows
+    yaw:
+      max_torque: 10.0           # N m, yaw drive motor (assumed)
+      viscous: 0.2               # N m s/rad, bearing friction (assumed)
+      coulomb: 0.1               # N m (assumed)
+      smoothing: 0.01            # rad/s, tanh width of the yaw Coulomb term
+    legs:
+      azimuths: [0.0, 2.0943951023931953, -2.0943951023931953]  # rad, leg 1 front, 120 deg apart
+      attach_radius: 0.18        # m, screw top from the body axis (body diameter 0.368 m)
+      attach_height: 0.2         # m, above the ball centre along the body axis (assumed)
+      splay: 0.2617993877991494  # rad (15 deg), screw axis outwards from the body axis (assumed)
+      max_length: 0.4            # m, screw travel
+      max_speed: 0.1             # m/s, screw speed limit (assumed)
+      stall_force: 200.0         # N, hoof spring force at which an extending screw motor stalls (assumed;
+                                 # three stalled legs then carry about the robot's weight)
+      stiffness: 200000.0        # N/m, hoof/floor contact spring
+      damping: 4000.0            # N s/m, hoof/floor contact damper
+      switch_travel: 0.001       # m, hoof switch closes within this of the floor
+      deploy_speed: 0.1          # m/s, watchdog leg deployment speed
+    arms:
+      # rad, joint limits of arm_left_1, arm_left_2, arm_right_1, arm_right_2 (assumed):
+      # joint 1 swings forward (+) and back, joint 2 towards +y for both arms (outwards
+      # for the left, inwards for the right); kept clear of joint 2 = +-pi/2, where
+      # the point-mass arm model's mass matrix becomes singular.
+      lower: [-1.0, -0.3, -1.0, -1.3]
+      upper: [2.0, 1.3, 2.0, 0.3]
+      max_torque: 20.0           # N m per joint (assumed)
+      limit_stiffness: 500.0     # N m/rad, joint-limit stop
+      limit_damping: 20.0        # N m s/rad
+    safety:
+      watchdog_timeout: 0.05     # s without a ball command: motors off, legs down
+      fall_angle: 0.5235987755982988  # rad (30 deg) body lean at which the robot has fallen
+    disturbance:
+      max_force: 1000.0          # N, largest accepted push
+      max_duration: 10.0         # s
+      max_height: 1.5            # m above the ball centre (body about 1.5 m tall)
+    imu:
+      height: 0.5                # m above the ball centre on the body axis
+      orientation_noise: 0.0002  # rad, std of the filtered roll/pitch/yaw
+      orientation_bias: [0.0, 0.0, 0.0]   # rad, roll, pitch, yaw
+      gyro_noise: 0.001          # rad/s, std
+      gyro_bias: [0.0, 0.0, 0.0] # rad/s
+      accel_noise: 0.02          # m/s^2, std
+      accel_bias: [0.0, 0.0, 0.0]  # m/s^2
+    encoders:
+      ball_resolution: 0.0003834951969714103   # rad (16384 counts per ball revolution)
+      yaw_resolution: 0.0003834951969714103    # rad, absolute yaw encoder
+      leg_resolution: 0.00001    # m
+      arm_resolution: 0.0003834951969714103    # rad
+    laser:
+      rate: 10.0                 # Hz
+      angle_min: -1.5707963267948966   # rad (180 deg field of view)
+      angle_max: 1.5707963267948966
+      angle_increment: 0.006283185307179587  # rad (0.36 deg)
+      range_min: 0.02            # m
+      range_max: 5.6             # m (URG-04LX class)
+      noise: 0.01                # m, std of range noise
+      height: 0.7                # m above the floor
+      forward: 0.2               # m, ahead of the body axis
