@@ -255,6 +255,7 @@ class Simulator:
         self.fallen = False
         self.events: list[tuple[str, str]] = []     # (level, text) since last take_events()
         self.push_force = np.zeros(3)
+        self.push_force_map = (0.0, 0.0)  # N, the same push in the map frame (reported)
         self.push_height = 0.0
         self.push_ticks_left = 0
         self.N, self.heights = np.zeros(3), np.zeros(3)
@@ -412,6 +413,7 @@ class Simulator:
         # map frame -> drive-unit frame
         self.push_force = np.array([c * force_x + s * force_y, -s * force_x + c * force_y, 0.0])
         self.push_height = float(height) if height > 0.0 else float(self.params["l"])
+        self.push_force_map = (float(force_x), float(force_y))
         replaced = self.push_ticks_left > 0
         self.push_ticks_left = ticks
         return CommandResult(True, message=f"pushing ({force_x:g}, {force_y:g}) N for "

@@ -10,6 +10,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from ballbot_msgs.msg import BallMotorCommand, DynamicObstacle
 from ballbot_msgs.srv import ApplyDisturbance, ResetSimulation, SetObstacles
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import WrenchStamped
 from nav_msgs.msg import Odometry
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import Imu, JointState, LaserScan
@@ -100,6 +101,7 @@ def test_lockstep_clock_joints_services_diagnostics(ros):
     odom = Recorder(probe, Odometry, "ground_truth/odom")
     scans = Recorder(probe, LaserScan, "scan")
     diags = Recorder(probe, DiagnosticArray, "diagnostics")
+    pushes = Recorder(probe, WrenchStamped, "hw_sim/disturbance")
     sim = make_sim(ros)
 
     ros.wait_for(lambda: clock.last is not None and ns(clock.last.clock) >= 300_000_000, 20.0,
@@ -138,6 +140,11 @@ def test_lockstep_clock_joints_services_diagnostics(ros):
     good = call(ros, probe, ApplyDisturbance, "hw_sim/apply_disturbance",
                 ApplyDisturbance.Request(force_x=10.0, force_y=0.0, duration=0.05, height=0.0))
     assert good.success
+    # the push is reported while it acts (map frame), then a zero wrench when it ends
+    ros.wait_for(lambda: pushes.last is not None and pushes.last.wrench.force.x == 0.0
+                 and len(pushes.msgs) >= 2, 5.0, "the push to start and end")
+    assert pushes.msgs[0].header.frame_id == "map" and pushes.msgs[0].wrench.force.x == 10.0
+    assert 8 <= len(pushes.msgs) <= 12        # 0.05 s at 200 Hz, plus the closing zero
     # a circle 1 m ahead of the laser: the centre beam sees it
     laser_x = 1.0 + 0.2
     obstacle = DynamicObstacle(id="c1", shape=DynamicObstacle.CIRCLE, x=laser_x + 1.0, y=0.7,

@@ -31,6 +31,7 @@ from ballbot_msgs.msg import (ArmCommand, BallbotState, BallMotorCommand, HoofCo
 from ballbot_msgs.srv import ApplyDisturbance, ResetSimulation, SetObstacles
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import WrenchStamped
 from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -202,6 +203,9 @@ class HwSimNode(Node):
         self.pub_truth = self.create_publisher(BallbotState, "ground_truth/state", SENSOR_QOS)
         self.pub_status = self.create_publisher(String, "hw_sim/status", LATCHED_QOS)
         self.pub_diag = self.create_publisher(DiagnosticArray, "diagnostics", 10)
+        # The push being applied (map frame, at the body), for bags and plots.
+        self.pub_push = self.create_publisher(WrenchStamped, "hw_sim/disturbance", 10)
+        self.pushing = False
 
         self.subs = {
             "ball_motor_cmd": self.create_subscription(BallMotorCommand, "ball_motor_cmd",
@@ -373,6 +377,7 @@ class HwSimNode(Node):
         self.pub_joints.publish(js)
         if republish:
             return
+        self._publish_push(stamp)
         status = sim.status
         changed = status != self.last_status
         if changed:
@@ -470,6 +475,18 @@ class HwSimNode(Node):
         msg.status = [cmd, safety, timing]
         self.pub_diag.publish(msg)
         self.window = {"error": [], "warn": []}
+
+    def _publish_push(self, stamp) -> None:
+        """The active push every control period, and one zero wrench when it ends."""
+        active = self.sim.push_ticks_left > 0
+        if not active and not self.pushing:
+            return
+        msg = WrenchStamped()
+        msg.header.stamp, msg.header.frame_id = stamp, "map"
+        if active:
+            msg.wrench.force.x, msg.wrench.force.y = self.sim.push_force_map
+        self.pub_push.publish(msg)
+        self.pushing = active
 
     # -- services -----------------------------------------------------------------------
     def _srv_disturbance(self, request, response):
