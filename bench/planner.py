@@ -2,22 +2,34 @@
 
 For each model (cart-pole, planar ballbot, 3D ballbot, 3D ballbot with arms) the same
 desired motion (rest-to-rest nonic, 2 m along x in 10 s) is planned by
-``ShapePlanner`` (LM on K_qx, SSE evaluated at the 101 instants of a 10 Hz grid) and by
-``CollocationPlanner`` (Opti + IPOPT, 100 trapezoidal intervals, full equations of
-motion, the same SSE objective), both with the SSE tolerance 1e-3 m^2 as the stopping
-criterion (collocation: feasible iterate with SSE <= tolerance, or IPOPT optimal; shape
-planner: SSE <= tolerance or LM convergence). The arms model uses the 50-50 body/arm
-weights (body 0.5, each arm 0.25), so all six shape variables are planned (12 K entries).
+``ShapePlanner`` (LM on the shape-map gains, SSE evaluated at the 101 instants of a
+10 Hz grid) with both shape maps, and by ``CollocationPlanner`` (Opti + IPOPT, 100
+trapezoidal intervals, full equations of motion, exact derivatives, the same SSE
+objective), all with the SSE tolerance 1e-3 m^2 as the stopping criterion (collocation:
+first feasible iterate with SSE <= tolerance, or IPOPT optimal; shape planner: SSE <=
+tolerance or LM convergence). The arms model uses the 50-50 body/arm weights (body 0.5,
+each arm 0.25), so all six shape variables are planned.
 
-Timing (same process, same machine, interleaved): one-time model building excluded for
-both. Each method's per-problem-structure setup (shape planner: compiling and mapping
-the Gamma Functions; collocation: building the Opti NLP with expand=True and one IPOPT
-instantiation) is reported separately as ``setup_s``; ``median_s`` is the median over
-``runs`` cold solves (the shape planner from K_qx at the origin incl. sampling the
-desired trajectory and the bound checks; collocation from the same initial guess every
-run: the desired motion with zero shape and input). ``speedup`` is the ratio of the
-two medians; targets: shape-planner time under a tenth of the thesis's, speed factor at
-least the thesis's (46, 58, 25, 70).
+Shape maps: ``shape_planner`` is the product default, the second-order map
+q_s = W (K a + K2 a'') (beyond the thesis); ``shape_planner_thesis`` the thesis's
+q_s = W K a (4.33), the reproduction of Table 4.1 (the single-shape-set models stop at
+LM convergence above the tolerance: the non-minimum-phase residual).
+
+Timing (same process, same machine, interleaved: every shape-planner solve directly
+follows a collocation solve, so both start from equally cold caches; the collocation
+median is over all its 3 x ``runs`` solves): one-time model building excluded for
+both. Each method's per-problem-structure setup (shape planner: building and
+compiling, or loading from the disk cache, the residual Function of this layout;
+collocation: building the Opti NLP with expand=True and one IPOPT instantiation) is
+reported separately as ``setup_s``; ``median_s`` is the median over ``runs`` cold
+solves (the shape planner from its initial guess (K_qx, K2_0), including evaluating the
+desired trajectory at the nodes and the bound checks; its result: gains, SSE and the
+predicted ball position at the 101 evaluation instants, like the collocation's 101
+nodes; collocation from the same initial guess every run: the desired motion with zero
+shape and input). ``median_incl_grid_output_s`` adds the shape planner's output on the
+1001-sample grid (shape, predicted motion: one more Gamma evaluation per sample).
+``speedup`` is the ratio of the medians; targets: speed factor at least the thesis's
+(46, 58, 25, 70), shape-planner time under a tenth of the thesis's.
 """
 from __future__ import annotations
 
@@ -35,6 +47,7 @@ TABLE_4_1 = [("cart_pole", 0.230, 46.0), ("planar_ballbot", 0.142, 58.0),
              ("ballbot_3d", 0.466, 25.0), ("ballbot_3d_arms", 8.398, 70.0)]
 TOLERANCE = 1e-3   # m^2
 DISTANCE, DURATION = 2.0, 10.0
+FORMS = (("shape_planner", "second_order"), ("shape_planner_thesis", "thesis"))
 
 
 def _weights(model):
@@ -49,47 +62,82 @@ def bench_model(name: str, runs: int) -> list[dict]:
     desired = straight_line(DISTANCE, DURATION, direction=(1.0,) if nx == 1 else (1.0, 0.0))
     W = _weights(model)
 
-    t0 = time.perf_counter()
     sp = ShapePlanner(model, sample_period=0.01, sse_period=DURATION / 100, tolerance=TOLERANCE)
-    sp.prepare([DURATION])
-    sp.plan(desired, weights=W)           # first call: allocations
-    sp_setup = time.perf_counter() - t0
+    setup = {}
+    for label, form in FORMS:
+        t0 = time.perf_counter()
+        sp.prepare([DURATION], weights=W, shape_map=form)
+        sp.plan(desired, weights=W, shape_map=form).position   # first call: allocations
+        setup[label] = time.perf_counter() - t0
     col = CollocationPlanner(model, DURATION, intervals=100, tolerance=TOLERANCE)
     col_setup = col.setup_time
 
-    sp_times, col_times = [], []
-    plan = res = None
-    for _ in range(runs):
-        t = time.perf_counter()
-        plan = sp.plan(desired, weights=W)
-        sp_times.append(time.perf_counter() - t)
+    times = {label: [] for label, _ in FORMS}
+    times["grid"] = []
+    col_times = []
+    plans = {}
+    res = None
+
+    def solve_collocation():
+        nonlocal res
         t = time.perf_counter()
         res = col.solve(desired)
         col_times.append(time.perf_counter() - t)
-    sp_med, col_med = statistics.median(sp_times), statistics.median(col_times)
+
+    for _ in range(runs):
+        # every shape-planner solve directly follows a collocation solve (equally cold caches)
+        for label, form in FORMS:
+            solve_collocation()
+            t = time.perf_counter()
+            plans[label] = sp.plan(desired, weights=W, shape_map=form)
+            times[label].append(time.perf_counter() - t)
+        solve_collocation()
+        t = time.perf_counter()
+        sp.plan(desired, weights=W).position          # plus the 1001-sample output
+        times["grid"].append(time.perf_counter() - t)
+    col_med = statistics.median(col_times)
     thesis_time, thesis_factor = next((t, f) for n, t, f in TABLE_4_1 if n == name)
-    note_sp = f"{plan.iterations} LM iterations, {plan.evaluations} evaluations; {plan.message}"
     note_col = (f"IPOPT {res.iterations} iterations, status {res.status}, constraint violation "
                 f"{res.constraint_violation:.1e}, {col.formulation} EOM")
-    return [
-        {"metric": f"{name}.shape_planner.median_s", "value": sp_med, "unit": "s",
-         "target": thesis_time / 10, "better": "lower", "note": note_sp},
+    records = [
         {"metric": f"{name}.collocation.median_s", "value": col_med, "unit": "s",
          "target": None, "better": "lower", "note": note_col},
-        {"metric": f"{name}.speedup", "value": col_med / sp_med, "unit": "x",
-         "target": thesis_factor, "better": "higher"},
-        {"metric": f"{name}.shape_planner.sse_m2", "value": plan.sse, "unit": "m^2",
-         "target": TOLERANCE, "better": "lower"},
         {"metric": f"{name}.collocation.sse_m2", "value": res.sse, "unit": "m^2",
          "target": TOLERANCE, "better": "lower"},
-        {"metric": f"{name}.shape_planner.setup_s", "value": sp_setup, "unit": "s",
-         "target": None, "better": "lower"},
         {"metric": f"{name}.collocation.setup_s", "value": col_setup, "unit": "s",
          "target": None, "better": "lower"},
-        {"metric": f"{name}.speedup_incl_setup", "value": (col_med + col_setup) / (sp_med + sp_setup),
-         "unit": "x", "target": None, "better": "higher",
-         "note": "one plan including each method's setup"},
     ]
+    for label, form in FORMS:
+        plan = plans[label]
+        med = statistics.median(times[label])
+        speed = "speedup" if form == "second_order" else "speedup_thesis"
+        note = (f"{form} map; {plan.iterations} LM iterations, {plan.evaluations} native "
+                f"residual evaluations, {plan.node_index.size} integration nodes; {plan.message}")
+        records += [
+            {"metric": f"{name}.{label}.median_s", "value": med, "unit": "s",
+             "target": thesis_time / 10, "better": "lower", "note": note},
+            {"metric": f"{name}.{speed}", "value": col_med / med, "unit": "x",
+             "target": thesis_factor, "better": "higher",
+             "note": f"collocation median / {form} shape planner median, same run"},
+            {"metric": f"{name}.{label}.sse_m2", "value": plan.sse, "unit": "m^2",
+             "target": TOLERANCE, "better": "lower"},
+            {"metric": f"{name}.{label}.setup_s", "value": setup[label], "unit": "s",
+             "target": None, "better": "lower",
+             "note": "build + compile (or load from the disk cache) the residual Function"},
+        ]
+    grid_med = statistics.median(times["grid"])
+    records += [
+        {"metric": f"{name}.shape_planner.median_incl_grid_output_s", "value": grid_med,
+         "unit": "s", "target": None, "better": "lower",
+         "note": "second-order plan plus its arrays on the 1001-sample grid"},
+        {"metric": f"{name}.speedup_incl_grid_output", "value": col_med / grid_med, "unit": "x",
+         "target": None, "better": "higher"},
+        {"metric": f"{name}.speedup_incl_setup", "value": (col_med + col_setup)
+         / (statistics.median(times["shape_planner"]) + setup["shape_planner"]),
+         "unit": "x", "target": None, "better": "higher",
+         "note": "one plan including each method's setup (second-order map)"},
+    ]
+    return records
 
 
 def run(quick: bool = False) -> list[dict]:

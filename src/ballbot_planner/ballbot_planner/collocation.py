@@ -23,8 +23,8 @@ Fairness of the timing: ``CollocationPlanner(model, N)`` builds the NLP once (sy
 graph, the Opti object and the IPOPT instance, reported as ``setup_time``); ``solve``
 sets the desired trajectory (an Opti parameter) and a cold initial guess (the desired
 motion with zero shape and zero input, never the previous solution) and solves
-(``solve_time``). The shape planner is timed the same way (its mapped Functions are
-built once, ``plan`` is timed).
+(``solve_time``). The shape planner is timed the same way (its compiled residual
+Functions are built once, ``ShapePlanner.prepare``; ``plan`` is timed).
 """
 from __future__ import annotations
 

@@ -3,6 +3,10 @@
 ``PlanningService.handle(request)`` validates a PlanShapeTrajectory request (any object
 with its field names), plans, and returns ``(plan, error)``: a ``ShapePlan`` and None, or
 None and a message naming the offending field. The node only converts to messages.
+The shape map comes from the configuration (``shape_map``: ``second_order`` by default,
+``thesis`` for the thesis's q_s = W K a). Planners are cached per (model, sample
+period); durations prepared at start-up use a whole compiled residual Function, others
+the per-node compiled one (no compile latency) unless ``compile_new_layouts``.
 """
 from __future__ import annotations
 
@@ -37,6 +41,11 @@ class ServiceConfig:
     acceleration_bound_arm: float = 0.082
     switch_acceleration_tolerance: float = 0.005
     weight_blend_time: float = 0.5
+    #: "second_order" (q_s = W (K a + K2 a''), the default) or "thesis" (q_s = W K a, 4.33)
+    shape_map: str = "second_order"
+    #: compile a whole residual Function for each new trajectory duration (gcc latency on
+    #: the first request of that duration) instead of the per-node compiled Function
+    compile_new_layouts: bool = False
 
 
 def _floats(values, field: str) -> np.ndarray:
@@ -61,7 +70,8 @@ class PlanningService:
                 tolerance=c.sse_tolerance, max_iterations=c.max_iterations,
                 function_tolerance=c.function_tolerance,
                 bounds=AccelerationBounds(c.acceleration_bound_body, c.acceleration_bound_arm,
-                                          c.switch_acceleration_tolerance))
+                                          c.switch_acceleration_tolerance),
+                shape_map=c.shape_map, compile_layouts=c.compile_new_layouts)
         return p
 
     def desired(self, req, nx: int):

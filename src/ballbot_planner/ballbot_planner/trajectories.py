@@ -1,8 +1,10 @@
 """Desired position trajectories for the shape planner (thesis 4.2.6). ROS-free.
 
 The shape planner needs the desired position trajectory and its derivatives up to the
-4th (the planned shape is q_s = W K q_x''; its rate and acceleration use q_x''' and
-q_x''''), so every trajectory here is at least C^4:
+4th for the thesis's map (the planned shape is q_s = W K q_x''; its rate and acceleration
+use the 3rd and 4th derivatives of q_x) and up to the 6th for the second-order map
+q_s = W (K q_x'' + K2 q_x^(4)) (rate and acceleration from q_x^(5), q_x^(6)), so every
+trajectory here is at least C^6 (indeed C^8):
 
 ``Nonic``   one degree-9 polynomial per axis between two boundary states (position,
             velocity, acceleration, jerk, snap at both ends; by default rest to rest:
@@ -10,11 +12,16 @@ q_x''''), so every trajectory here is at least C^4:
             velocity, zero acceleration at the ends) are the same class with v0/vT.
 ``Spline``  a degree-9 interpolating B-spline through timed waypoints, C^8 inside, with
             the end velocities and accelerations given (default 0) and zero jerk and
-            snap at both ends, so the planned shape starts and ends at rest too.
+            snap at both ends, so the thesis map's planned shape starts and ends at
+            rest too (the second-order map's shape rate and acceleration start at
+            K2 times the 5th and 6th derivatives, which are not zero).
 
-Both evaluate ``evaluate(t, derivative)`` -> (len(t), dim) and ``sample(dt)`` on a
-uniform grid. Positions in m, time in s from the trajectory start (t in [0, duration];
-outside it the boundary state is extrapolated as a polynomial of the end segment).
+Both evaluate ``evaluate(t, derivative)`` -> (len(t), dim); ``sample(trajectory, dt)``
+gives derivatives 0..6 on a uniform grid and ``derivatives(trajectory, t, kmax, cache)``
+derivatives 0..kmax at given times (for a ``Nonic`` one matrix product with a cached
+basis, which is what the planner calls on every request). Positions in m, time in s
+from the trajectory start (t in [0, duration]; outside it the boundary state is
+extrapolated as a polynomial of the end segment).
 
 ``acceleration_peak`` / ``check_acceleration_bounds`` implement the acceleration bounds
 of 4.2.6; a violation raises ``AccelerationBoundError`` naming the bound and the peak.
@@ -27,10 +34,10 @@ from typing import Sequence
 
 import numpy as np
 
-__all__ = ["Nonic", "Spline", "Sampled", "sample", "straight_line", "AccelerationBoundError",
-           "TrajectoryError", "acceleration_peak"]
+__all__ = ["Nonic", "Spline", "Sampled", "sample", "derivatives", "straight_line",
+           "AccelerationBoundError", "TrajectoryError", "acceleration_peak"]
 
-MAX_DERIVATIVE = 4
+MAX_DERIVATIVE = 6
 
 
 class TrajectoryError(ValueError):
@@ -97,6 +104,16 @@ class Nonic:
         start = np.vstack([p0, vec(v0, "v0"), vec(a0, "a0"), vec(j0, "j0"), vec(s0, "s0")])
         end = np.vstack([pT, vec(vT, "vT"), vec(aT, "aT"), vec(jT, "jT"), vec(sT, "sT")])
         self.coefficients = _nonic_coefficients(self.duration, start, end)  # (10, dim)
+
+    @staticmethod
+    def basis(t, kmax: int) -> np.ndarray:
+        """(kmax + 1, len(t), 10): d^k/dt^k [1, t, ..., t^9] (the Vandermonde rows)."""
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        out = np.zeros((kmax + 1, t.size, 10))
+        for k in range(kmax + 1):
+            for i in range(k, 10):
+                out[k, :, i] = (math.factorial(i) / math.factorial(i - k)) * t ** (i - k)
+        return out
 
     def evaluate(self, t, derivative: int = 0) -> np.ndarray:
         """d^k p / dt^k at times t (s), (len(t), dim)."""
@@ -166,7 +183,8 @@ class Spline:
 
 @dataclass
 class Sampled:
-    """A trajectory on a uniform grid: t (N+1,), derivatives[k] (N+1, dim), k = 0..4."""
+    """A trajectory on a uniform grid: t (N+1,), derivatives[k] (N+1, dim), k = 0..6
+    (the thesis map uses k <= 4, the second-order map k <= 6)."""
 
     t: np.ndarray
     derivatives: list
@@ -196,10 +214,27 @@ def grid(duration: float, dt: float) -> np.ndarray:
     return np.linspace(0.0, duration, n + 1)
 
 
-def sample(trajectory, dt: float) -> Sampled:
-    """Position and derivatives 1..4 of ``trajectory`` at ``grid(duration, dt)``."""
+def sample(trajectory, dt: float, max_derivative: int = MAX_DERIVATIVE) -> Sampled:
+    """Position and derivatives 1..max_derivative (default 6) at ``grid(duration, dt)``."""
     t = grid(trajectory.duration, dt)
-    return Sampled(t, [trajectory.evaluate(t, k) for k in range(MAX_DERIVATIVE + 1)])
+    return Sampled(t, [trajectory.evaluate(t, k) for k in range(max_derivative + 1)])
+
+
+def derivatives(trajectory, t: np.ndarray, kmax: int, cache: dict | None = None) -> np.ndarray:
+    """(kmax + 1, len(t), dim): derivatives 0..kmax of ``trajectory`` at times ``t``.
+
+    ``cache`` (a dict the caller owns for this fixed ``t``) keeps a ``Nonic``'s basis,
+    so repeated calls cost one matrix product."""
+    if isinstance(trajectory, Nonic):
+        key = ("nonic_basis", kmax)
+        B = cache.get(key) if cache is not None else None
+        if B is None:
+            B = Nonic.basis(t, kmax)
+            if cache is not None:
+                cache[key] = B
+        return B @ trajectory.coefficients
+    return np.stack([np.asarray(trajectory.evaluate(t, k), dtype=float).reshape(len(t), -1)
+                     for k in range(kmax + 1)])
 
 
 def straight_line(distance: float, duration: float, direction=(1.0, 0.0), start=None) -> Nonic:

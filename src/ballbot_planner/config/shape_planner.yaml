@@ -12,5 +12,7 @@ shape_planner:
     acceleration_bound_arm: 0.082   # m/s^2, peak ball acceleration produced by each arm (4.2.6)
     switch_acceleration_tolerance: 0.005  # m/s^2, max desired acceleration at an instantaneous W switch
     weight_blend_time: 0.5          # s, smooth W blend across each phase switch (0: instantaneous)
+    shape_map: "second_order"       # second_order: q_s = W (K a + K2 a''); thesis: q_s = W K a (4.33)
+    compile_new_layouts: false      # true: compile a residual Function per new duration (gcc latency)
     default_frame: "odom"           # frame of the published reference when the request gives none
     preload_models: ["ballbot_3d"]  # models whose planners are built at start-up

@@ -1,13 +1,15 @@
-"""The shape trajectory planner (4.2) on the four models, and the collocation baseline."""
+"""The shape trajectory planner (4.2) on the four models (thesis and second-order shape
+maps, the compiled fast path against a fine-grid simulation), and the collocation
+baseline."""
 import numpy as np
 import pytest
-from scipy.optimize import minimize_scalar
+from scipy.optimize import minimize, minimize_scalar
 
 from ballbot_dynamics import load_model, shape
 from ballbot_planner import weights as wl
 from ballbot_planner.collocation import CollocationPlanner
 from ballbot_planner.shape_planner import ArmConstraint, PlanningError, ShapePlanner, double_integral
-from ballbot_planner.trajectories import AccelerationBoundError, Nonic, straight_line
+from ballbot_planner.trajectories import AccelerationBoundError, Nonic, sample, straight_line
 
 _PLANNERS = {}
 
@@ -29,10 +31,22 @@ def test_constant_shape_map_gives_constant_acceleration():
     assert np.allclose(shape.gamma_prime(m, qs), a, rtol=1e-3)
 
 
+MODELS = ["cart_pole", "planar_ballbot", "ballbot_3d", "ballbot_3d_arms"]
+
+
+def fifty_fifty(p):
+    """Table 4.1's arms weights: body 0.5, each arm 0.25 (None: body only)."""
+    if p.model.name == "ballbot_3d_arms":
+        return wl.from_sets(p.model, {"body": 0.5, "arm_left": 0.25, "arm_right": 0.25})
+    return None
+
+
+@pytest.mark.parametrize("form", ["thesis", "second_order"])
 @pytest.mark.parametrize("name", ["cart_pole", "planar_ballbot", "ballbot_3d"])
-def test_plan_is_consistent_and_lm_improves(name):
+def test_plan_is_consistent_and_lm_improves(name, form):
     p = planner(name)
-    plan = p.plan(line(p), tolerance=0.0, function_tolerance=0.0)
+    plan = p.plan(line(p), tolerance=0.0, function_tolerance=0.0, shape_map=form)
+    assert plan.shape_map == form
     assert plan.sse < plan.sse_initial
     assert plan.iterations >= 1
     # the predicted motion obeys the dynamic constraints (Phi = 0) along the plan
@@ -45,34 +59,148 @@ def test_plan_is_consistent_and_lm_improves(name):
     # integration: the predicted position's derivative is the predicted velocity
     fd = np.gradient(plan.position, plan.t, axis=0)
     assert np.max(np.abs(fd - plan.velocity)[1:-1]) < 1e-4
+    # the planned shape's rate is the derivative of the planned shape
+    assert np.max(np.abs(np.gradient(plan.qs, plan.t, axis=0) - plan.qsd)[1:-1]) < 1e-5
     # starts on the desired position, ends near the goal, small shapes
     assert np.allclose(plan.position[0], plan.desired[0], atol=1e-12)
     assert plan.max_error < 0.05
     assert np.max(np.abs(plan.qs)) < 0.1
+    if form == "thesis":
+        assert np.all(plan.K2 == 0)
+
+
+@pytest.mark.parametrize("name", MODELS)
+def test_second_order_map_reaches_the_tolerance_on_all_models(name):
+    """Table 4.1's motion (2 m in 10 s): SSE <= 1e-3 m^2 with the second-order map; the
+    thesis map leaves 5e-3 .. 1.5e-2 m^2 on the single-shape-set models."""
+    p = planner(name)
+    W = fifty_fifty(p)
+    so = p.plan(line(p), weights=W)                       # the default map
+    assert so.shape_map == "second_order"
+    assert so.tolerance_met and so.sse <= 1e-3, so.message
+    assert so.max_error < 0.01
+    if W is None:
+        th = p.plan(line(p), shape_map="thesis")
+        assert not th.tolerance_met and th.sse > 4e-3, th.message
+        assert so.sse < 0.01 * th.sse
+        # it is really the second-order term: the optimised K alone is far worse
+        K_only = p.plan(line(p), initial=(so.K, np.zeros_like(so.K)), optimize=False)
+        assert K_only.sse > 10 * so.sse
+
+
+@pytest.mark.parametrize("name", ["cart_pole", "planar_ballbot", "ballbot_3d"])
+def test_thesis_residual_is_the_linearised_non_minimum_phase_error(name):
+    """q_s = K a leaves the ball-position error P_x E K a(t) (E = D2 + P_x^-1 P_s): the
+    thesis map's SSE with K_qx equals that prediction; the second-order map's initial
+    guess K2_0 = -K E K removes it, leaving a 4th-order remainder (x16 per doubled
+    duration, against x8 for the thesis map's error)."""
+    p = planner(name)
+    sse = {}
+    for T in (20.0, 40.0):
+        d = line(p, duration=T)
+        th = p.plan(d, optimize=False, shape_map="thesis")
+        a = sample(d, p.sample_period).acceleration[th.eval_index] @ p.P_x_inv.T
+        predicted = float(np.sum((a @ (p.P_x @ p.E @ p.K0).T) ** 2))
+        assert th.sse == pytest.approx(predicted, rel=0.01)
+        so = p.plan(d, optimize=False)
+        assert np.allclose(so.K2_0, -p.K0 @ p.E @ p.K0)
+        sse[T] = (th.sse, so.sse)
+    assert sse[20.0][0] / sse[40.0][0] == pytest.approx(8.0, rel=0.05)
+    assert sse[20.0][1] / sse[40.0][1] > 13.0
+    assert sse[40.0][1] < 0.02 * sse[40.0][0]
+
+
+def nx_of(p):
+    return p.nx
+
+
+def _reference_positions(p, plan, desired, dt=0.001):
+    """Independent fine-grid simulation: the planned shape (from K, K2) at dt, the model's
+    Gamma, trapezoidal / piecewise-linear double integration (error O(dt^2))."""
+    S = sample(desired, dt)
+    Pi = p.P_x_inv
+    A = [x @ Pi.T for x in S.derivatives[2:]]
+    W = wl.body_only(p.model) if fifty_fifty(p) is None else fifty_fifty(p)
+    K, K2 = plan.K, plan.K2
+    qs = (A[0] @ K.T + A[2] @ K2.T) @ W.T
+    qsd = (A[1] @ K.T + A[3] @ K2.T) @ W.T
+    qsdd = (A[2] @ K.T + A[4] @ K2.T) @ W.T
+    G = shape.gamma(p.model, qs, qsd, qsdd)
+    v, pos = double_integral(G, S.dt)
+    qx0 = Pi @ (S.position[0] - p.P_s @ qs[0])
+    qxd0 = Pi @ (S.velocity[0] - p.P_s @ qsd[0])
+    qx = qx0 + S.t[:, None] * qxd0 + pos
+    ball = qx @ p.P_x.T + qs @ p.P_s.T
+    return S.t, ball
+
+
+@pytest.mark.parametrize("form", ["thesis", "second_order"])
+@pytest.mark.parametrize("name,duration", [("planar_ballbot", 10.0), ("ballbot_3d", 10.0),
+                                           ("ballbot_3d", 3.0), ("ballbot_3d_arms", 10.0)])
+def test_fast_path_prediction_equals_a_fine_grid_simulation(name, duration, form):
+    """The fast path evaluates Gamma only at the integration nodes (0.1 s apart for 10 s)
+    and integrates to 4th order; a 1 ms simulation of the model driven by the planned
+    shape agrees within 1e-5 m at the evaluation instants (and so does the plan's own
+    sample-grid output)."""
+    p = planner(name)
+    distance = 2.0 if duration >= 10 else 0.3
+    d = line(p, distance=distance, duration=duration)
+    plan = p.plan(d, weights=fifty_fifty(p), shape_map=form)
+    t, ref = _reference_positions(p, plan, d)
+    k = np.searchsorted(t, plan.eval_t - 1e-9)
+    assert np.allclose(t[k], plan.eval_t, atol=1e-9)
+    assert np.max(np.abs(plan.eval_position - ref[k])) < 1e-5
+    desired = d.evaluate(plan.eval_t)
+    # | |r_plan| - |r_ref| | <= |r_plan - r_ref| <= sqrt(N_e) 1e-5 m
+    ref_sse = float(np.sum((ref[k] - desired) ** 2))
+    assert abs(np.sqrt(plan.sse) - np.sqrt(ref_sse)) <= np.sqrt(k.size * nx_of(p)) * 1e-5
+    assert np.max(np.abs(plan.position[plan.eval_index] - ref[k])) < 1e-5
+    if duration < 10:
+        assert plan.node_index.size > plan.eval_index.size   # refined integration nodes
+
+
+def test_compiled_jacobian_matches_finite_differences():
+    p = planner("ballbot_3d_arms")
+    plan = p.plan(line(p), weights=fifty_fifty(p))
+    (R,) = [R for key, R in p._residuals.items() if key[0] == "second_order"
+            and R.npar == 24 and R.Nn == plan.node_index.size]
+    theta = np.concatenate([plan.K[R.rows, R.cols], plan.K2[R.rows, R.cols]])
+    J = R(theta, True)["dpos"].copy()                      # (Ne, np, nx) = d position
+    base = R(theta, False)["res"].copy()
+    for i in (0, 5, 12, 23):
+        eps = 1e-6 * max(1e-3, abs(theta[i]))
+        th = theta.copy()
+        th[i] += eps
+        fd = -(R(th, False)["res"] - base) / eps
+        assert np.allclose(fd, J[:, i, :], rtol=1e-4, atol=1e-6 * np.max(np.abs(J[:, i, :])))
 
 
 def test_lm_finds_the_optimal_gain_planar():
-    """One K entry: LM's optimum equals a brute-force scalar minimisation of the SSE."""
+    """One K entry (thesis map): LM's optimum equals a brute-force scalar minimisation
+    of the SSE; two entries (second-order map): equals a Nelder-Mead minimisation."""
     p = planner("planar_ballbot")
     d = line(p)
-    plan = p.plan(d, tolerance=0.0, function_tolerance=0.0)
+    plan = p.plan(d, tolerance=0.0, function_tolerance=0.0, shape_map="thesis")
     k0 = p.K0[0, 0]
 
     def sse(k):
-        return _sse_with_k(p, d, k)
+        return p.plan(d, optimize=False, shape_map="thesis", initial=([[k]], None)).sse
 
     best = minimize_scalar(sse, bracket=(0.9 * k0, k0, 1.1 * k0), tol=1e-10)
     assert plan.K[0, 0] == pytest.approx(best.x, rel=1e-4)
     assert plan.sse == pytest.approx(best.fun, rel=1e-6)
 
+    so = p.plan(d, tolerance=0.0, function_tolerance=0.0)
+    x0 = np.array([so.K0[0, 0], so.K2_0[0, 0]])
 
-def _sse_with_k(p, d, k):
-    saved = p.K0.copy()
-    try:
-        p.K0 = np.array([[k]])
-        return p.plan(d, optimize=False).sse
-    finally:
-        p.K0 = saved
+    def sse2(x):
+        return p.plan(d, optimize=False, initial=([[x[0] * x0[0]]], [[x[1] * x0[1]]])).sse
+
+    nm = minimize(sse2, [1.0, 1.0], method="Nelder-Mead",
+                  options={"xatol": 1e-9, "fatol": 1e-14, "maxiter": 2000})
+    assert so.sse <= nm.fun * (1 + 1e-6)
+    assert so.K[0, 0] == pytest.approx(nm.x[0] * x0[0], rel=1e-3)
+    assert so.K2[0, 0] == pytest.approx(nm.x[1] * x0[1], rel=1e-3)
 
 
 def test_3d_diagonal_motion_is_symmetric():

@@ -5,7 +5,7 @@ import pytest
 from ballbot_dynamics import load_model
 from ballbot_planner import weights as wl
 from ballbot_planner.trajectories import (Nonic, Spline, TrajectoryError, acceleration_peak,
-                                          sample, straight_line)
+                                          derivatives, sample, straight_line)
 
 
 def test_nonic_general_boundary_conditions():
@@ -18,6 +18,23 @@ def test_nonic_general_boundary_conditions():
     h, t = 1e-5, 1.7
     fd = (n.evaluate(t + h, 2) - n.evaluate(t - h, 2)) / (2 * h)
     assert np.allclose(fd, n.evaluate(t, 3), atol=1e-5)
+
+
+def test_derivatives_up_to_six_for_the_second_order_map():
+    n = Nonic(4.0, [0.0, 1.0], [2.0, -1.0], v0=[0.3, 0.0], aT=[-0.1, 0.0])
+    s = Spline([0.0, 2.0, 5.0, 8.0], [[0, 0], [0.5, 0.2], [1.0, 1.0], [1.5, 1.0]])
+    t = np.linspace(0.1, 3.9, 7)
+    for traj in (n, s):
+        cache = {}
+        D = derivatives(traj, t, 6, cache)
+        assert D.shape == (7, t.size, 2)
+        assert np.allclose(derivatives(traj, t, 6, cache), D)      # cached basis reused
+        for k in range(7):
+            assert np.allclose(D[k], traj.evaluate(t, k), atol=1e-9), k
+        h = 1e-4   # the 6th derivative is the derivative of the 5th
+        fd = (traj.evaluate(t + h, 5) - traj.evaluate(t - h, 5)) / (2 * h)
+        assert np.allclose(fd, D[6], rtol=1e-5, atol=1e-6 * np.max(np.abs(D[6])))
+    assert len(sample(n, 0.5).derivatives) == 7
 
 
 def test_spline_through_waypoints_is_c4_and_rests_at_ends():

@@ -2,7 +2,8 @@
 
 Serves ``shape_planner/plan`` (ballbot_msgs/srv/PlanShapeTrajectory): validates the
 request (bad ones get success=false and a message naming the field), plans with
-``ballbot_planner.shape_planner.ShapePlanner`` and returns the planned shape, the
+``ballbot_planner.shape_planner.ShapePlanner`` (shape map from the ``shape_map``
+parameter: ``second_order`` by default, ``thesis`` for 4.33) and returns the planned shape, the
 predicted position trajectory with the planned shape as a ReferenceTrajectory, K_qx,
 the SSE (m^2 at the sse_period instants), the solve time and a message. With
 ``publish`` the reference goes out on ``reference_trajectory`` for ``outer_loop``.
@@ -24,6 +25,7 @@ from ballbot_msgs.msg import ReferencePoint, ReferenceTrajectory, ShapeTrajector
 from ballbot_msgs.srv import PlanShapeTrajectory
 
 from ..planning_service import PlanningService, ServiceConfig
+from ..shape_planner import SHAPE_MAPS
 
 PACKAGE = "ballbot_planner"
 ARM_NAMES = ["arm_left_1", "arm_left_2", "arm_right_1", "arm_right_2"]
@@ -41,6 +43,10 @@ DESCRIPTIONS = {
     "acceleration_bound_arm": "m/s^2, peak desired ball acceleration each arm may produce (4.2.6)",
     "switch_acceleration_tolerance": "m/s^2, largest desired acceleration at an instantaneous weight switch",
     "weight_blend_time": "s, duration of the smooth blend between per-phase weight matrices (0: switch)",
+    "shape_map": "second_order: q_s = W (K a + K2 a'') (default, SSE <= 1e-3 m^2 on all models); "
+                 "thesis: q_s = W K a (4.33)",
+    "compile_new_layouts": "compile a residual Function for each new duration (gcc latency) "
+                           "instead of using the per-node compiled one",
     "default_frame": "frame of the published reference trajectory when the request has none",
     "preload_models": "ballbot_dynamics models whose planners are built at start-up",
 }
@@ -60,6 +66,7 @@ VALIDATORS = {
     "max_iterations": _non_negative, "acceleration_bound_body": _positive,
     "acceleration_bound_arm": _positive, "switch_acceleration_tolerance": _non_negative,
     "weight_blend_time": _non_negative,
+    "shape_map": lambda v: v in SHAPE_MAPS or f"must be one of {list(SHAPE_MAPS)}",
     "preload_models": lambda v: all(m in MODEL_NAMES for m in v) or f"models must be in {list(MODEL_NAMES)}",
 }
 
@@ -120,6 +127,9 @@ class ShapePlannerNode(Node):
         self.service = PlanningService(config)
         for name in values["preload_models"]:
             self.service.planner(name, config.default_sample_period).prepare([10.0])
+            # the per-node Function other durations use (compiled once, cached on disk)
+            self.service.planner(name, config.default_sample_period).prepare(
+                [], node_functions=True)
         self._lock = threading.Lock()
         self._last = ("no request yet", DiagnosticStatus.OK)
         self.requests = 0
