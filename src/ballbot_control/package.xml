@@ -9,6 +9,7 @@
 
   <depend>ballbot_dynamics</depend>
   <depend>ballbot_msgs</depend>
+  <exec_depend>ballbot_hw_sim</exec_depend>  <!-- leg geometry (legs.py) of the robot description -->
   <depend>rclpy</depend>
   <depend>sensor_msgs</depend>
   <depend>nav_msgs</depend>

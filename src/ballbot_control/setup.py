@@ -7,6 +7,14 @@ PACKAGE = "ballbot_control"
 
 #: Executables (node name = executable name), added as each node is implemented.
 NODES = {
+    "state_estimator": "ballbot_control.nodes.state_estimator:main",
+    "balance_controller": "ballbot_control.nodes.balance_controller:main",
+    "outer_loop": "ballbot_control.nodes.outer_loop:main",
+    "yaw_controller": "ballbot_control.nodes.yaw_controller:main",
+    "leg_controller": "ballbot_control.nodes.leg_controller:main",
+    "arm_controller": "ballbot_control.nodes.arm_controller:main",
+    # optional: the five balancing nodes in one process (not a CONTRACT executable)
+    "control_stack": "ballbot_control.nodes.control_stack:main",
 }
 
 setup(

@@ -1,0 +1,271 @@
+"""Run hw_sim + the control nodes as real processes and observe them (scenarios, bench, tests).
+
+``GraphRun`` starts the installed executables (each with its package's
+``config/<node>.yaml`` plus overrides, ``use_sim_time`` on) in a
+``ballbot_bringup.processes.ProcessGroup`` and an in-process rclpy observer node that
+records the simulator's ground truth (``ground_truth/state``), the estimate
+(``ballbot_state``), ``hw_sim/status``, ``mode`` and ``diagnostics``, and calls
+``set_mode``, ``hw_sim/apply_disturbance``, publishes ``cmd_vel``, ``heading_cmd``,
+``arm_trajectory``. Nothing here feeds the controllers: it only watches and commands
+through the public interfaces. Imports rclpy (not a core module).
+"""
+from __future__ import annotations
+
+import math
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+CONTROLLERS = ("state_estimator", "balance_controller", "outer_loop", "yaw_controller",
+               "leg_controller")
+
+
+@dataclass
+class Sample:
+    t: float
+    x: float
+    y: float
+    vx: float
+    vy: float
+    roll: float
+    pitch: float
+    yaw: float
+    legs: tuple
+    hoofs: tuple
+    arms: tuple
+
+
+@dataclass
+class Records:
+    truth: list = field(default_factory=list)
+    est: list = field(default_factory=list)
+    status: list = field(default_factory=list)     # (t, status)
+    modes: list = field(default_factory=list)      # (t, mode)
+    truth_arrivals: list = field(default_factory=list)   # (stamp_ns, wall s) with timing on
+    cmd_arrivals: list = field(default_factory=list)     # ball_motor_cmd (stamp_ns, wall s)
+    diagnostics: dict = field(default_factory=dict)
+
+    def arrays(self, t0=-math.inf, t1=math.inf, source="truth"):
+        rows = [s for s in getattr(self, source) if t0 <= s.t <= t1]
+        if not rows:
+            return {k: np.zeros(0) for k in ("t", "x", "y", "vx", "vy", "roll", "pitch", "yaw")}
+        out = {k: np.array([getattr(s, k) for s in rows]) for k in
+               ("t", "x", "y", "vx", "vy", "roll", "pitch", "yaw")}
+        out["arms"] = np.array([s.arms for s in rows])
+        return out
+
+
+def _node_argv(package: str, exe: str, params: dict) -> list[str]:
+    from ballbot_bringup.ament import find_executable, package_share
+
+    argv = [str(find_executable(package, exe)), "--ros-args", "-r", f"__node:={exe}"]
+    f = package_share(package) / "config" / f"{exe}.yaml"
+    if f.exists():
+        argv += ["--params-file", str(f)]
+    for k, v in params.items():
+        text = ("true" if v else "false") if isinstance(v, bool) else (
+            "[" + ",".join(str(x) for x in v) + "]" if isinstance(v, (list, tuple)) else str(v))
+        argv += ["-p", f"{k}:={text}"]
+    return argv
+
+
+class GraphRun:
+    """hw_sim + controllers as processes; ``advance(t)`` waits for simulated time t."""
+
+    def __init__(self, rate: float = 200.0, lockstep: bool = True, model: str = "ballbot_3d",
+                 legs_down: bool = False, arms: bool = False, seed: int = 0,
+                 hw_params: dict | None = None, node_params: dict | None = None,
+                 controllers=CONTROLLERS, log_dir: Path | None = None, echo=None,
+                 timing: bool = False, stack: bool = False):
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+        from ballbot_bringup.processes import ProcessGroup
+
+        self.rate = float(rate)
+        self.group = ProcessGroup(log_dir=log_dir, echo=echo)
+        hw = {"model": model, "lockstep": lockstep, "control_rate": int(round(rate)),
+              "physics_rate": 1000 if int(round(rate)) in (100, 200, 500, 1000) else int(round(rate)) * 5,
+              "seed": seed, "initial.legs_down": legs_down, "initial.x": 0.0, "initial.y": 0.0,
+              "use_sim_time": False, **(hw_params or {})}
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context)
+        self.node = rclpy.create_node("control_scenario_observer", context=self.context)
+        self.rec = Records()
+        self.timing = timing
+        self._setup_observer()
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self._thread = threading.Thread(target=self._spin, daemon=True)
+        self._thread.start()
+        names = list(controllers) + (["arm_controller"] if arms else [])
+        if stack:                       # the five balancing nodes in one process
+            from ballbot_bringup.ament import find_executable
+            argv = [str(find_executable("ballbot_control", "control_stack")), "--ros-args",
+                    "-p", f"control_rate:={float(rate)}", "-p", "use_sim_time:=true"]
+            for exe in CONTROLLERS:
+                if model != "ballbot_3d":
+                    argv += ["-p", f"{exe}:model:={model}"]
+                for k, v in (node_params or {}).get(exe, {}).items():
+                    text = ("true" if v else "false") if isinstance(v, bool) else str(v)
+                    argv += ["-p", f"{exe}:{k}:={text}"]
+            self.group.start("control_stack", argv)
+            names = [n for n in names if n not in CONTROLLERS]
+        for exe in names:
+            params = {"control_rate": float(rate), "use_sim_time": True}
+            if exe in ("balance_controller", "outer_loop", "state_estimator", "yaw_controller",
+                       "leg_controller") and model != "ballbot_3d":
+                params["model"] = model
+            params.update((node_params or {}).get(exe, {}))
+            self.group.start(exe, _node_argv("ballbot_control", exe, params))
+        self.group.start("hw_sim", _node_argv("ballbot_hw_sim", "hw_sim", hw))
+
+    # ---------------------------------------------------------------- observer
+    def _spin(self):
+        try:
+            while self.context.ok():
+                self.executor.spin_once(timeout_sec=0.05)
+        except Exception:
+            pass
+
+    def _setup_observer(self):
+        from ballbot_msgs.msg import BallbotState
+        from ballbot_msgs.srv import ApplyDisturbance, SetMode
+        from diagnostic_msgs.msg import DiagnosticArray
+        from geometry_msgs.msg import Twist
+        from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+        from std_msgs.msg import Float64, String
+        from trajectory_msgs.msg import JointTrajectory
+
+        n = self.node
+        rel = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
+        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self._lock = threading.Lock()
+        self.latest_t = -1.0
+        self.latest_status = ""
+        self.latest_mode = ""
+
+        def sample(m):
+            return Sample(m.header.stamp.sec + m.header.stamp.nanosec * 1e-9, m.x, m.y, m.vx,
+                          m.vy, m.roll, m.pitch, m.yaw, tuple(m.leg_position),
+                          tuple(m.hoof_contact), tuple(m.arm_position))
+
+        def on_truth(m):
+            s = sample(m)
+            if self.timing:
+                self.rec.truth_arrivals.append((m.header.stamp.sec * 10**9 + m.header.stamp.nanosec,
+                                                time.monotonic()))
+            with self._lock:
+                self.rec.truth.append(s)
+                self.latest_t = s.t
+
+        def on_est(m):
+            with self._lock:
+                self.rec.est.append(sample(m))
+
+        def on_status(m):
+            self.latest_status = m.data
+            self.rec.status.append((self.latest_t, m.data))
+
+        def on_mode(m):
+            self.latest_mode = m.data
+            self.rec.modes.append((self.latest_t, m.data))
+
+        def on_diag(m):
+            for s in m.status:
+                self.rec.diagnostics[s.name] = {kv.key: kv.value for kv in s.values} | {
+                    "_level": int.from_bytes(s.level, "little") if isinstance(s.level, bytes) else int(s.level),
+                    "_message": s.message}
+
+        n.create_subscription(BallbotState, "ground_truth/state", on_truth, rel)
+        if self.timing:
+            from ballbot_msgs.msg import BallMotorCommand
+
+            def on_cmd(m):
+                self.rec.cmd_arrivals.append((m.header.stamp.sec * 10**9 + m.header.stamp.nanosec,
+                                              time.monotonic()))
+            n.create_subscription(BallMotorCommand, "ball_motor_cmd", on_cmd, rel)
+        n.create_subscription(BallbotState, "ballbot_state", on_est, rel)
+        n.create_subscription(String, "hw_sim/status", on_status, latched)
+        n.create_subscription(String, "mode", on_mode, latched)
+        n.create_subscription(DiagnosticArray, "diagnostics", on_diag, 50)
+        self.cli_mode = n.create_client(SetMode, "set_mode")
+        self.cli_push = n.create_client(ApplyDisturbance, "hw_sim/apply_disturbance")
+        self.pub_vel = n.create_publisher(Twist, "cmd_vel", 10)
+        self.pub_heading = n.create_publisher(Float64, "heading_cmd", 10)
+        self.pub_arm = n.create_publisher(JointTrajectory, "arm_trajectory", 10)
+        self._SetMode, self._Push, self._Twist, self._Float64 = SetMode, ApplyDisturbance, Twist, Float64
+
+    # ---------------------------------------------------------------- control
+    def wait_started(self, timeout: float = 90.0) -> None:
+        """Until the simulation runs (simulated time advancing) with every node up."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            self.group.check_alive()
+            if self.latest_t > 0.05:
+                return
+            time.sleep(0.05)
+        raise TimeoutError(f"simulation did not start within {timeout} s")
+
+    def advance(self, t: float, timeout: float | None = None) -> None:
+        """Wait until the simulated time reaches ``t`` (s)."""
+        timeout = timeout if timeout is not None else 60.0 + 20.0 * max(0.0, t - self.latest_t)
+        deadline = time.monotonic() + timeout
+        while self.latest_t < t:
+            if time.monotonic() > deadline:
+                raise TimeoutError(f"simulated time stuck at {self.latest_t:.3f} s (< {t:.3f} s)")
+            self.group.check_alive()
+            time.sleep(0.002)
+
+    def now(self) -> float:
+        return self.latest_t
+
+    def _call(self, client, request, timeout=10.0):
+        if not client.wait_for_service(timeout_sec=timeout):
+            raise TimeoutError(f"service {client.srv_name} not available")
+        fut = client.call_async(request)
+        deadline = time.monotonic() + timeout
+        while not fut.done():
+            if time.monotonic() > deadline:
+                raise TimeoutError(f"no answer from {client.srv_name}")
+            time.sleep(0.001)
+        return fut.result()
+
+    def set_mode(self, mode: str):
+        r = self._call(self.cli_mode, self._SetMode.Request(mode=mode))
+        return r.success, r.message
+
+    def push(self, fx: float, fy: float, duration: float = 0.2, height: float = 0.0):
+        r = self._call(self.cli_push, self._Push.Request(force_x=float(fx), force_y=float(fy),
+                                                         duration=float(duration), height=float(height)))
+        return r.success, r.message
+
+    def cmd_vel(self, vx: float, vy: float) -> None:
+        m = self._Twist()
+        m.linear.x, m.linear.y = float(vx), float(vy)
+        self.pub_vel.publish(m)
+
+    def heading(self, yaw: float) -> None:
+        self.pub_heading.publish(self._Float64(data=float(yaw)))
+
+    def arm_trajectory(self, msg) -> None:
+        self.pub_arm.publish(msg)
+
+    def close(self) -> dict:
+        codes = self.group.stop()
+        try:
+            self.executor.shutdown(timeout_sec=1.0)
+            self.node.destroy_node()
+        finally:
+            self.context.try_shutdown()
+            self._thread.join(timeout=2.0)
+        return codes
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()

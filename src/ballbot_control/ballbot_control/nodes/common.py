@@ -1,0 +1,148 @@
+"""Shared helpers of the ballbot_control nodes (rclpy)."""
+from __future__ import annotations
+
+import math
+import time
+
+import rclpy
+from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.clock import Clock, ClockType
+from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy)
+
+from ballbot_dynamics.node_params import declare_from_config
+
+from ..loopstats import LoopStats
+
+PACKAGE = "ballbot_control"
+
+#: control-loop topics: reliable, a few messages deep (lockstep must not lose one)
+CONTROL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.VOLATILE)
+#: latched state topics (mode, hw_sim/status)
+LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                         reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+BALANCING_MODES = ("standing_up", "balance", "station_keep", "velocity", "navigate",
+                   "sitting_down")
+
+
+def node_options(kwargs: dict) -> dict:
+    """Node options of the control nodes. BALLBOT_PARAM_SERVICES=0 drops the parameter
+    services (a smaller wait set per executor spin: faster lockstep, but no ros2 param)."""
+    import os
+    out = dict(kwargs)
+    if os.environ.get("BALLBOT_PARAM_SERVICES", "1") == "0":
+        out.setdefault("start_parameter_services", False)
+    return out
+
+
+def stamp_ns(stamp) -> int:
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def ns_to_stamp(ns: int) -> Time:
+    return Time(sec=int(ns // 1_000_000_000), nanosec=int(ns % 1_000_000_000))
+
+
+def declare(node, descriptions: dict, validators: dict | None = None) -> dict:
+    return declare_from_config(node, PACKAGE, descriptions, validators)
+
+
+def positive(v):
+    return True if v > 0 else "must be > 0"
+
+
+def non_negative(v):
+    return True if v >= 0 else "must be >= 0"
+
+
+def steady_timer(node, period: float, callback):
+    """A wall-clock (steady) timer, independent of use_sim_time."""
+    return node.create_timer(period, callback, clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+
+class Diagnostics:
+    """Publishes one DiagnosticStatus per node on ``diagnostics`` every ``period`` wall s."""
+
+    def __init__(self, node, stats: LoopStats, period: float = 1.0, extra=None):
+        self.node = node
+        self.stats = stats
+        self.extra = extra                 # callable -> dict of extra key/values
+        self.pub = node.create_publisher(DiagnosticArray, "diagnostics", 10)
+        self.timer = steady_timer(node, period, self.publish)
+        self.warnings: dict[str, str] = {}
+
+    def publish(self) -> None:
+        s = self.stats.summary()
+        extra = self.extra() if self.extra else {}
+        status = DiagnosticStatus()
+        status.name = self.node.get_fully_qualified_name().lstrip("/")
+        status.hardware_id = "ballbot"
+        if self.stats.faults:
+            status.level = DiagnosticStatus.ERROR
+            status.message = "; ".join(f"{k}: {v}" for k, v in sorted(self.stats.faults.items()))
+        elif self.warnings:
+            status.level = DiagnosticStatus.WARN
+            status.message = "; ".join(f"{k}: {v}" for k, v in sorted(self.warnings.items()))
+        else:
+            status.level = DiagnosticStatus.OK
+            status.message = "ok"
+        values = {**s, **extra}
+        for k, v in values.items():
+            if isinstance(v, float):
+                text = "nan" if math.isnan(v) else f"{v:.6g}"
+            else:
+                text = str(v)
+            status.values.append(KeyValue(key=str(k), value=text))
+        msg = DiagnosticArray()
+        msg.header.stamp = self.node.get_clock().now().to_msg()
+        msg.status.append(status)
+        self.pub.publish(msg)
+
+
+def publisher_count_cache(node, topic: str, every: float = 1.0):
+    """A callable returning whether ``topic`` has publishers (re-queried every ``every`` s)."""
+    state = {"t": -1e9, "value": True}
+
+    def has_publishers() -> bool:
+        now = time.monotonic()
+        if now - state["t"] >= every:
+            state["t"] = now
+            state["value"] = node.count_publishers(topic) > 0
+        return state["value"]
+
+    return has_publishers
+
+
+def make_executor():
+    """SingleThreadedExecutor; BALLBOT_EXECUTOR=events tries rclpy's experimental
+    EventsExecutor (lower overhead, but in this rclpy it did not deliver our callbacks)."""
+    import os
+    if os.environ.get("BALLBOT_EXECUTOR", "single") == "events":
+        try:
+            from rclpy.experimental import EventsExecutor
+            return EventsExecutor()
+        except ImportError:
+            pass
+    from rclpy.executors import SingleThreadedExecutor
+    return SingleThreadedExecutor()
+
+
+def run(node_factory, args=None) -> None:
+    """Standard main(): init, spin, clean shutdown on Ctrl-C/SIGTERM."""
+    rclpy.init(args=args)          # installs the SIGINT/SIGTERM shutdown handlers
+    node = None
+    try:
+        node = node_factory()
+        executor = make_executor()
+        executor.add_node(node)
+        executor.spin()
+    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()

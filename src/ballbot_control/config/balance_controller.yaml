@@ -1,0 +1,17 @@
+balance_controller:
+  ros__parameters:
+    control_rate: 200.0          # Hz (also verified at 500 Hz)
+    model: ballbot_3d            # ballbot_3d_arms with the arms
+    design_file: design.yaml     # LQR weights shared with outer_loop
+    max_current: 20.0            # A per roller motor (hw_sim amplifier limit)
+    integral_limit: 10.0         # N m per plane
+    friction_viscous: 1.0        # fraction of D_v compensated
+    friction_coulomb: 1.0        # fraction of D_c compensated
+    friction_smoothing: 0.05     # rad/s, ball-rate width of the Coulomb compensation sign
+    friction_torque_smoothing: 1.0  # N m, feedback-torque width of the sign when the ball sticks
+    use_feedforward: true
+    max_lean_command: 0.3        # rad, safety clamp of incoming desired lean
+    stale_periods: 4             # periods without ballbot_state -> zero currents
+    sync_timeout: 0.02           # wall s to wait for the tick's body_angle_cmd
+    outer_loop_lag: true         # use body_angle_cmd of tick k-1 at tick k
+    diagnostics_period: 1.0

@@ -1,0 +1,21 @@
+outer_loop:
+  ros__parameters:
+    control_rate: 200.0
+    model: ballbot_3d            # ballbot_3d_arms with the arms
+    design_file: design.yaml     # LQR weights shared with balance_controller
+    max_lean: 0.12               # rad (6.9 deg) station keeping / velocity
+    max_lean_trajectory: 0.26    # rad (15 deg) planned shape + compensation
+    max_compensation: 0.05       # rad
+    max_position_error: 0.5      # m
+    max_velocity: 1.0            # m/s
+    max_accel: 0.8               # m/s^2
+    max_jerk: 4.0                # m/s^3
+    velocity_gain: 3.0           # 1/s
+    arm_compensation: true       # arms model only
+    cmd_vel_timeout: 0.5         # s
+    intent:
+      enabled: true
+      speed_threshold: 0.42      # m/s (50 N x 0.2 s pushes stay below, 80 N exceed)
+      settle_speed: 0.03         # m/s
+      settle_time: 0.5           # s
+    diagnostics_period: 1.0
