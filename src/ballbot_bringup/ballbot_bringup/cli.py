@@ -57,13 +57,25 @@ def cmd_exec(args: argparse.Namespace) -> int:
     return 0
 
 
-def cmd_test(args: argparse.Namespace) -> int:
+def run_tests(pytest_args: list[str]) -> int:
+    """pytest over src/*/test and tests/, or over the paths given; options pass through."""
     import pytest
     root = repo_root()
-    targets = args.pytest_args or [str(p) for p in sorted(root.glob("src/*/test"))] + [
+    args, any_path = [], False
+    for arg in pytest_args:
+        path = Path(arg.split("::")[0])
+        if not arg.startswith("-") and path.exists():
+            # pytest runs from the repository root: keep the user's relative paths valid
+            arg, any_path = str(path.resolve()) + arg[len(arg.split("::")[0]):], True
+        args.append(arg)
+    targets = [] if any_path else [str(p) for p in sorted(root.glob("src/*/test"))] + [
         str(root / "tests")]
     os.chdir(root)
-    return int(pytest.main(["-c", str(root / "pytest.ini"), *targets]))
+    return int(pytest.main(["-c", str(root / "pytest.ini"), *args, *targets]))
+
+
+def cmd_test(args: argparse.Namespace) -> int:
+    return run_tests(list(args.pytest_args))
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
@@ -191,6 +203,8 @@ def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     if argv and argv[0] in DELEGATED:
         return run_delegated(argv[0], argv[1:])
+    if argv[:1] == ["test"] and not {"-h", "--help"} & set(argv[1:]):
+        return run_tests(argv[1:])  # every other argument is pytest's
     parser = build_parser()
     args = parser.parse_args(argv)
     if args.command == "setup":
