@@ -184,8 +184,9 @@ def run_demo(out_dir: Path, summary: dict, echo=None) -> dict:
         client = DemoClient()
 
         name = stage("at rest on the legs")
-        client.wait(lambda: client.state is not None and client.state.mode == "rest", 90.0,
-                    name, "no ballbot_state in mode rest")
+        client.wait(lambda: client.state is not None and client.truth is not None
+                    and client.state.mode == "rest", 90.0, name,
+                    "no ballbot_state in mode rest (or no ground_truth/state)")
         with client.lock:
             start_truth = (client.truth.x, client.truth.y)
 

@@ -45,11 +45,41 @@ def _param_text(value) -> str:
 
 RECORDER_NODE = "ballbot_recorder"
 
+#: What the graph's nodes publish (docs/architecture.md): topic -> (type, latched). The
+#: recorder subscribes to these before the nodes start: a subscription made only once
+#: a publisher is discovered misses what the node published meanwhile (hw_sim's first
+#: tick-0 sensors, the controllers' answers to them). Topics not listed are still
+#: recorded, from their discovery on.
+GRAPH_TOPICS: dict[str, tuple[str, bool]] = {
+    "clock": ("rosgraph_msgs/msg/Clock", False),
+    "imu/data": ("sensor_msgs/msg/Imu", False),
+    "joint_states": ("sensor_msgs/msg/JointState", False),
+    "hoof_contacts": ("ballbot_msgs/msg/HoofContacts", False),
+    "scan": ("sensor_msgs/msg/LaserScan", False),
+    "ground_truth/odom": ("nav_msgs/msg/Odometry", False),
+    "ground_truth/state": ("ballbot_msgs/msg/BallbotState", False),
+    "hw_sim/status": ("std_msgs/msg/String", True),
+    "hw_sim/disturbance": ("geometry_msgs/msg/WrenchStamped", False),
+    "map": ("nav_msgs/msg/OccupancyGrid", True),
+    "diagnostics": ("diagnostic_msgs/msg/DiagnosticArray", False),
+    "ballbot_state": ("ballbot_msgs/msg/BallbotState", False),
+    "odom": ("nav_msgs/msg/Odometry", False),
+    "ball_motor_cmd": ("ballbot_msgs/msg/BallMotorCommand", False),
+    "body_angle_cmd": ("ballbot_msgs/msg/BodyAngleCommand", False),
+    "arm_trajectory": ("trajectory_msgs/msg/JointTrajectory", False),
+    "yaw_cmd": ("ballbot_msgs/msg/YawCommand", False),
+    "mode": ("std_msgs/msg/String", True),
+    "leg_cmd": ("ballbot_msgs/msg/LegCommand", False),
+    "arm_cmd": ("ballbot_msgs/msg/ArmCommand", False),
+    "reference_trajectory": ("ballbot_msgs/msg/ReferenceTrajectory", False),
+}
+
 
 def recorder_argv(out_dir: str) -> list[str]:
-    """The rosbag recorder process that ``record:=DIR`` adds."""
+    """The rosbag recorder process that ``record:=DIR`` adds (subscribed in advance to
+    GRAPH_TOPICS)."""
     from .bag import recorder_command
-    return recorder_command(out_dir)
+    return recorder_command(out_dir, expect=GRAPH_TOPICS)
 
 
 class Launch:
