@@ -295,7 +295,7 @@ def format_summary(summary: dict) -> str:
         ]
     if "error" in summary:
         lines.append(f"  FAILED: {summary['error']}")
-    lines.append("  stages: " + " -> ".join(f"{s['stage']} ({s['wall_s']} s)"
+    lines.append("  stages (wall clock at start): " + " -> ".join(f"{s['stage']} @{s['wall_s']} s"
                                            for s in summary["stages"]))
     if summary.get("figures"):
         lines.append("  figures: " + ", ".join(summary["figures"]))
