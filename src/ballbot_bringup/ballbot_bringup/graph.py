@@ -55,6 +55,13 @@ def _rate(text: str) -> float:
     return value
 
 
+def _non_negative(text: str, what: str) -> float:
+    value = float(text)
+    if not math.isfinite(value) or value < 0:
+        raise ValueError(f"{what} must be a finite number >= 0, got {text!r}")
+    return value
+
+
 def _map_name(text: str) -> str:
     if not text.strip():
         raise ValueError("map must name a shipped map (lab, empty, corridor) or a YAML path")
@@ -69,6 +76,8 @@ OPTIONS: dict[str, Option] = {
                    _rate),
     "lockstep": Option("false", "true: the simulation advances only when every controller "
                        "has answered the control period (deterministic)", _bool),
+    "pace": Option("0", "with lockstep:=true, at most this many simulated seconds per wall "
+                   "second (0: as fast as the graph runs)", lambda s: _non_negative(s, "pace")),
     "legs_down": Option("true", "start at rest on the legs (false: start balancing)", _bool),
     "record": Option("", "record every topic to this rosbag2 (MCAP) directory"),
 }
@@ -97,7 +106,7 @@ def _graph(model: str, arms: bool, options: dict[str, Any]) -> list[NodeSpec]:
     nodes = [
         NodeSpec("ballbot_hw_sim", "hw_sim", {
             "model": model, "map": options["map"], "lockstep": options["lockstep"],
-            "control_rate": rate, "initial.legs_down": options["legs_down"]}),
+            "lockstep_pace": options["pace"], "control_rate": rate, "initial.legs_down": options["legs_down"]}),
         NodeSpec("ballbot_hw_sim", "map_server", {"map": options["map"]}),
     ]
     controllers = CONTROLLERS + (("arm_controller",) if arms else ())

@@ -15,6 +15,7 @@ hw_sim:
     lockstep_topics: [ball_motor_cmd, yaw_cmd, leg_cmd, arm_cmd]
     lockstep_timeout: 0.5        # wall s to wait for a tick's commands, then go on
     lockstep_start_timeout: 5.0  # wall s to wait at tick 0 for publishers of all lockstep topics
+    lockstep_pace: 0.0           # lockstep: 0 = as fast as the graph answers; x > 0 = at most x times real time
     friction: true               # ball friction D_c, D_v of the model (eq. 3.6)
     coulomb_smoothing: 0.01      # rad/s, tanh width of the Coulomb sign (numerical, 0 = exact sign)
     diagnostics_period: 1.0      # s between periodic diagnostics (events are published at once)

@@ -209,3 +209,19 @@ def test_watchdog_in_real_time_mode(ros):
     ros.wait_for(lambda: any(s.name == "hw_sim: safety" and s.level == DiagnosticStatus.ERROR
                              and "watchdog" in s.message for m in diags.msgs for s in m.status),
                  5.0, "watchdog diagnostics")
+
+
+def test_paced_lockstep_never_outruns_the_wall_clock(ros):
+    """lockstep_pace: 0.5 keeps the answered lockstep at or below half real time."""
+    probe = ros.node("probe_pace")
+    clock = Recorder(probe, Clock, "clock")
+    TrivialController(ros)
+    make_sim(ros, lockstep_pace=0.5)
+    ros.wait_for(lambda: clock.last is not None and ns(clock.last.clock) > 0, 20.0,
+                 "lockstep to start")
+    t0_sim, t0_wall = ns(clock.last.clock) * 1e-9, time.monotonic()
+    time.sleep(1.5)
+    advanced = ns(clock.last.clock) * 1e-9 - t0_sim
+    wall = time.monotonic() - t0_wall
+    assert advanced <= 0.5 * wall + 0.05        # never faster than the pace (one period slack)
+    assert advanced > 0.1                        # but it does advance

@@ -41,6 +41,7 @@ from sensor_msgs.msg import Imu, JointState, LaserScan
 from std_msgs.msg import String
 
 from ballbot_dynamics.node_params import declare_from_config
+from ballbot_dynamics.publication_counter import count_publications, print_publication_counts
 
 from ..maps import MapError
 from ..obstacles import Obstacle
@@ -69,6 +70,8 @@ DESCRIPTIONS = {
     "lockstep_topics": "command topics waited for in lockstep (those that have a publisher)",
     "lockstep_timeout": "wall s to wait for a tick's commands before going on with the last ones",
     "lockstep_start_timeout": "wall s to wait at tick 0 for publishers of all lockstep topics and their first answer",
+    "lockstep_pace": "lockstep only: 0 = as fast as the graph answers; > 0 = also never faster than "
+                     "this many simulated seconds per wall second (watchable, still deterministic)",
     "friction": "apply the model's ball friction (Coulomb D_c + viscous D_v, eq. 3.6)",
     "coulomb_smoothing": "rad/s, tanh width replacing sign() in the Coulomb friction (numerical; 0 = exact sign)",
     "diagnostics_period": "simulated s between periodic diagnostics messages",
@@ -147,6 +150,7 @@ VALIDATORS = {
     "physics_rate": lambda v: True if v > 0 and 1_000_000_000 % v == 0 else "must be > 0 and divide 1e9",
     "control_rate": _pos, "real_time_factor": _pos, "lockstep_timeout": _pos,
     "lockstep_start_timeout": _nonneg,
+    "lockstep_pace": _nonneg,
     "lockstep_topics": lambda v: True if set(v) <= set(COMMAND_TOPICS) else f"only {COMMAND_TOPICS}",
     "seed": _nonneg, "coulomb_smoothing": _nonneg, "diagnostics_period": _pos,
     "drive.max_current": _pos, "yaw.max_torque": _pos, "yaw.viscous": _nonneg,
@@ -180,6 +184,7 @@ def time_to_ns(stamp) -> int:
 class HwSimNode(Node):
     def __init__(self, **kwargs):
         super().__init__("hw_sim", **kwargs)
+        count_publications(self)  # before any publisher: counts every publish()
         p = declare_from_config(self, PACKAGE, DESCRIPTIONS, VALIDATORS)
         if p["laser.angle_max"] <= p["laser.angle_min"]:
             raise ValueError("parameter 'laser.angle_max' must exceed 'laser.angle_min'")
@@ -293,9 +298,17 @@ class HwSimNode(Node):
                 return
             self.started = True
             self.wait_start = now
+            self.pace_anchor = (now, self.sim.control_tick)
             self.get_logger().info(
                 f"lockstep: starting after {now - self.created:.2f} s; lockstep topics with "
                 f"publishers: {[t for t in self.lockstep_topics if self._has_publishers(t)]}")
+        pace = self.p["lockstep_pace"]
+        if pace > 0.0:
+            anchor_wall, anchor_tick = self.pace_anchor
+            allowed = anchor_tick + (now - anchor_wall) * pace * self.p["control_rate"]
+            if self.sim.control_tick >= allowed:
+                self.wait_start = max(self.wait_start, now)  # waiting for the wall clock, not for commands
+                return
         if self._ready():
             self._advance()
         elif now - self.wait_start > self.p["lockstep_timeout"]:
@@ -537,6 +550,7 @@ def main(args=None) -> None:
         code = 1
     finally:
         if node is not None:
+            print_publication_counts(node)   # the executor has stopped: final counts
             node.destroy_node()
         rclpy.try_shutdown()
     sys.exit(code)

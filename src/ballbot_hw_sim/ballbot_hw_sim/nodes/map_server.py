@@ -17,6 +17,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from ballbot_dynamics.node_params import declare_from_config
+from ballbot_dynamics.publication_counter import count_publications, print_publication_counts
 
 from ..maps import MapError, OccupancyMap, load_map
 from ..sensors import quaternion_from_euler
@@ -54,6 +55,7 @@ def grid_message(grid: OccupancyMap, frame_id: str, stamp) -> OccupancyGrid:
 class MapServerNode(Node):
     def __init__(self, **kwargs):
         super().__init__("map_server", **kwargs)
+        count_publications(self)  # before any publisher: counts every publish()
         p = declare_from_config(self, PACKAGE, DESCRIPTIONS, VALIDATORS)
         self.grid = load_map(p["map"])            # MapError on a bad map: the node stops
         self.pub = self.create_publisher(OccupancyGrid, "map", MAP_QOS)
@@ -93,6 +95,7 @@ def main(args=None) -> None:
         code = 1
     finally:
         if node is not None:
+            print_publication_counts(node)   # the executor has stopped: final counts
             node.destroy_node()
         rclpy.try_shutdown()
     sys.exit(code)
