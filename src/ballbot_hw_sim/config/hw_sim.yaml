@@ -13,7 +13,7 @@ hw_sim:
     real_time_factor: 1.0        # real-time mode: simulated seconds per wall second
     lockstep: false              # advance a control period only when its commands arrived
     lockstep_topics: [ball_motor_cmd, yaw_cmd, leg_cmd, arm_cmd]
-    lockstep_timeout: 0.5        # wall s to wait for a tick's commands, then go on
+    lockstep_timeout: 2.0        # wall s to wait for a tick's commands, then go on (a compile or a busy CPU can stall a controller for a while)
     lockstep_start_timeout: 5.0  # wall s to wait at tick 0 for publishers of all lockstep topics
     lockstep_pace: 0.0           # lockstep: 0 = as fast as the graph answers; x > 0 = at most x times real time
     friction: true               # ball friction D_c, D_v of the model (eq. 3.6)
