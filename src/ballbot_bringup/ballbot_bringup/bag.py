@@ -7,10 +7,7 @@ record
     Subscribes raw (CDR bytes, no deserialization) to every topic -- or the ``--topics``
     given -- with a QoS matched to the publishers' (best effort if any publisher is,
     transient local if all are, so the latched ``map`` arrives), rediscovering topics
-    that appear later. ``--expect TOPIC:TYPE[:latched]`` subscribes to a topic at once,
-    before any publisher exists: DDS drops what a node publishes before a subscription
-    matches, so a topic first discovered after its node's first messages loses them
-    (the launcher expects every topic of its graph). Callbacks only queue; one writer thread writes the bag, so a
+    that appear later. Callbacks only queue; one writer thread writes the bag, so a
     slow disk never stalls reception. SIGINT/SIGTERM (or ``--duration``, or
     ``Recorder.stop()``) drains what DDS has already delivered, then closes the bag
     (MCAP summary + metadata.yaml) and prints the per-topic counts. Timestamps are the
@@ -49,35 +46,15 @@ DEFAULT_DEPTH = 2000
 
 # ------------------------------------------------------------------- helpers
 def recorder_command(output: str | os.PathLike, topics: Sequence[str] | None = None,
-                     extra_args: Sequence[str] = (),
-                     expect: dict[str, tuple[str, bool]] | None = None) -> list[str]:
+                     extra_args: Sequence[str] = ()) -> list[str]:
     """argv that runs the recorder as its own process (for the launcher / tests).
 
-    ``expect``: topic -> (type, latched) to subscribe before their publishers exist.
     Stop it with SIGINT or SIGTERM: it drains, closes the bag and exits 0.
     """
     argv = [sys.executable, "-m", "ballbot_bringup.bag", "record", "-o", str(output)]
     if topics:
         argv += ["--topics", *topics]
-    if expect:
-        argv += ["--expect", *(f"{t}:{ty}" + (":latched" if latched else "")
-                               for t, (ty, latched) in expect.items())]
     return argv + list(extra_args)
-
-
-def parse_expect(items: Iterable[str]) -> dict[str, tuple[str, bool]]:
-    """'TOPIC:TYPE[:latched]' items -> {absolute topic: (pkg/msg/Name, latched)}."""
-    out = {}
-    for item in items:
-        parts = item.split(":")
-        if len(parts) not in (2, 3) or not parts[0] or (len(parts) == 3 and parts[2] != "latched"):
-            raise BagError(f"--expect takes TOPIC:TYPE or TOPIC:TYPE:latched, got {item!r}")
-        try:
-            msgtype = bagio.normalize_type(parts[1])
-        except ValueError as exc:
-            raise BagError(f"--expect {item!r}: {exc}") from None
-        out[absolute_topic(parts[0])] = (msgtype, len(parts) == 3)
-    return out
 
 
 def message_class(msgtype: str):
@@ -143,19 +120,14 @@ class Recorder:
     >>> counts = rec.stop()   # drains, closes; {topic: messages written}
 
     ``context``: an initialized rclpy Context to live in (default: its own). The
-    recorder runs its own node and executor thread in it. ``expect``: topic -> (type,
-    latched) subscribed at ``start()``, before any publisher (reliable; transient local
-    if latched), so a node's first messages are not lost to discovery; the bag gets the
-    publishers' QoS once they are discovered (a best-effort or volatile publisher makes
-    the recorder subscribe again with a QoS that matches it).
+    recorder runs its own node and executor thread in it.
     """
 
     def __init__(self, output: str | os.PathLike, topics: Iterable[str] | None = None, *,
                  exclude: Iterable[str] = (), include_hidden: bool = False,
                  include_system: bool = False, depth: int = DEFAULT_DEPTH,
                  rediscover_period: float = 0.25, context=None,
-                 node_name: str = "ballbot_recorder", log=None,
-                 expect: dict[str, tuple[str, bool]] | None = None):
+                 node_name: str = "ballbot_recorder", log=None):
         self.output = Path(output)
         self.topics = [absolute_topic(t) for t in topics] if topics else None
         self.exclude = [re.compile(p) for p in exclude]
@@ -168,10 +140,6 @@ class Recorder:
         self._context_arg = context
         self._queue: queue.SimpleQueue = queue.SimpleQueue()
         self._subs: dict[str, object] = {}
-        self.expect = {absolute_topic(t): (bagio.normalize_type(ty), bool(latched))
-                       for t, (ty, latched) in (expect or {}).items()}
-        self._announced: set[str] = set()      # topics whose publishers' QoS the bag has
-        self._sub_qos: dict[str, tuple[bool, bool]] = {}   # (reliable, latched) subscribed
         self._received = 0
         self._recv_lock = threading.Lock()
         self._stop = threading.Event()
@@ -193,7 +161,6 @@ class Recorder:
         self._executor = SingleThreadedExecutor(context=self._context)
         self._executor.add_node(self.node)
         self.started_ns = time.time_ns()
-        self._presubscribe()
         self._discover()
         self._timer = self.node.create_timer(self.rediscover_period, self._discover)
         self._write_thread = threading.Thread(target=self._write_loop, name="bag-writer",
@@ -267,28 +234,9 @@ class Recorder:
             return False
         return not any(p.search(topic) for p in self.exclude)
 
-    def _presubscribe(self) -> None:
-        """Subscribe to the expected topics now, before their publishers exist."""
-        from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-        for topic, (msgtype, latched) in self.expect.items():
-            if not self._wanted(topic):
-                continue
-            try:
-                cls = message_class(msgtype)
-            except BagError as exc:
-                self.log(f"bag record: not expecting {topic}: {exc}")
-                continue
-            qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=self.depth,
-                             reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.TRANSIENT_LOCAL if latched
-                             else DurabilityPolicy.VOLATILE)
-            self._subs[topic] = self.node.create_subscription(
-                cls, topic, self._make_callback(topic), qos, raw=True)
-            self._sub_qos[topic] = (True, latched)
-
     def _discover(self) -> None:
         for topic, types in self.node.get_topic_names_and_types():
-            if topic in self._announced or not self._wanted(topic):
+            if topic in self._subs or not self._wanted(topic):
                 continue
             pubs = [p for p in self.node.get_publishers_info_by_topic(topic)
                     if p.node_name != self.node_name]
@@ -297,45 +245,21 @@ class Recorder:
             msgtype = types[0]
             if len(types) > 1:
                 self.log(f"bag record: {topic} has several types {types}; recording {msgtype}")
-            offered = _qos_from_endpoints(pubs)
-            reliable = bagio.qos_is_reliable(offered)
-            latched = bagio.qos_is_transient_local(offered)
-            if topic in self._sub_qos:              # subscribed in advance (expect)
-                expected = self.expect[topic][0]
-                sub_reliable, sub_latched = self._sub_qos[topic]
-                if bagio.normalize_type(msgtype) == expected and \
-                        (reliable or not sub_reliable) and (latched or not sub_latched):
-                    self._announce(topic, msgtype, offered)
-                    continue
-                self.log(f"bag record: {topic} is {msgtype}"
-                         f"{'' if reliable else ', best effort'}{'' if latched else ', volatile'}"
-                         f", not the expected {expected}{'' if sub_latched else ', volatile'}:"
-                         f" subscribing again")
-                self.node.destroy_subscription(self._subs.pop(topic))
-                del self._sub_qos[topic]
-            elif topic in self._subs:
-                continue                            # type not installed: skipped
             try:
                 cls = message_class(msgtype)
             except BagError as exc:
                 self.log(f"bag record: skipping {topic}: {exc}")
                 self._subs[topic] = None
                 continue
+            offered = _qos_from_endpoints(pubs)
             qos = _rclpy_qos(offered, self.depth, for_publisher=False)
             # the writer learns of the topic before its first message
-            self._announce(topic, msgtype, offered)
+            self._queue.put(("topic", topic, msgtype, offered))
             self._subs[topic] = self.node.create_subscription(
                 cls, topic, self._make_callback(topic), qos, raw=True)
-            self._sub_qos[topic] = (reliable, latched)
-
-    def _announce(self, topic: str, msgtype: str, offered) -> None:
-        """Tell the writer a topic's type and publishers' QoS (messages may already
-        be waiting for it there, if it was subscribed in advance)."""
-        self._announced.add(topic)
-        self._queue.put(("topic", topic, msgtype, offered))
-        self.log(f"bag record: recording {topic} [{msgtype}]"
-                 f" ({'reliable' if bagio.qos_is_reliable(offered) else 'best_effort'}"
-                 f"{', transient_local' if bagio.qos_is_transient_local(offered) else ''})")
+            self.log(f"bag record: recording {topic} [{msgtype}]"
+                     f" ({'reliable' if bagio.qos_is_reliable(offered) else 'best_effort'}"
+                     f"{', transient_local' if bagio.qos_is_transient_local(offered) else ''})")
 
     def _make_callback(self, topic: str):
         put = self._queue.put
@@ -352,8 +276,6 @@ class Recorder:
     def _write_loop(self) -> None:
         writer = self._writer
         assert writer is not None
-        # messages of an expected topic that came before its publisher was discovered
-        pending: dict[str, list] = {}
         try:
             while True:
                 item = self._queue.get()
@@ -361,22 +283,11 @@ class Recorder:
                     break
                 if item[0] == "msg":
                     _, topic, stamp, data = item
-                    if topic in pending or topic not in writer.types:
-                        pending.setdefault(topic, []).append((stamp, data))
-                    else:
-                        writer.write(topic, stamp, data)
+                    writer.write(topic, stamp, data)
                 else:
                     _, topic, msgtype, offered = item
                     writer.add_topic(topic, msgtype, offered)
                     self.types[topic] = bagio.normalize_type(msgtype)
-                    for stamp, data in pending.pop(topic, ()):
-                        writer.write(topic, stamp, data)
-            for topic, msgs in pending.items():  # never saw its publisher: the expected QoS
-                msgtype, latched = self.expect[topic]
-                writer.add_topic(topic, msgtype, [bagio.make_qos(transient_local=latched)])
-                self.types[topic] = msgtype
-                for stamp, data in msgs:
-                    writer.write(topic, stamp, data)
         except BaseException as exc:  # keep draining so no callback ever blocks
             self._writer_error = exc
             while self._queue.get() is not None:
@@ -407,8 +318,7 @@ def cmd_record(args: argparse.Namespace) -> int:
     try:
         rec = Recorder(args.output, args.topics, exclude=args.exclude,
                        include_hidden=args.include_hidden,
-                       include_system=args.include_system, depth=args.depth,
-                       expect=parse_expect(args.expect)).start()
+                       include_system=args.include_system, depth=args.depth).start()
     except BagError as exc:
         print(f"ballbot bag record: {exc}", file=sys.stderr)
         return 1
@@ -705,10 +615,6 @@ def build_parser() -> argparse.ArgumentParser:
                    help="also /rosout and /parameter_events")
     p.add_argument("--depth", type=int, default=DEFAULT_DEPTH,
                    help=f"subscription queue depth (default {DEFAULT_DEPTH})")
-    p.add_argument("--expect", nargs="+", default=[], metavar="TOPIC:TYPE[:latched]",
-                   help="subscribe to these at once, before any publisher exists, so no "
-                        "first message is lost to discovery (reliable; transient local "
-                        "with :latched), e.g. imu/data:sensor_msgs/msg/Imu")
     p.add_argument("--summary-json", metavar="FILE", help="also write the counts as JSON")
     p.set_defaults(func=cmd_record)
 

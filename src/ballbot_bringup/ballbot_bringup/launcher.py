@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import os
 import signal
+import subprocess
 import sys
 import threading
 import time
@@ -20,6 +21,8 @@ from pathlib import Path
 from . import graph
 from .ament import NotFoundError, find_executable, package_share
 from .processes import ChildDied, ProcessGroup
+
+WAIT_FOR_SUBSCRIBER_ENV = "BALLBOT_WAIT_FOR_SUBSCRIBER"  # publication_counter.WAIT_ENV
 
 
 def node_argv(spec: graph.NodeSpec) -> list[str]:
@@ -44,42 +47,15 @@ def _param_text(value) -> str:
 
 
 RECORDER_NODE = "ballbot_recorder"
-
-#: What the graph's nodes publish (docs/architecture.md): topic -> (type, latched). The
-#: recorder subscribes to these before the nodes start: a subscription made only once
-#: a publisher is discovered misses what the node published meanwhile (hw_sim's first
-#: tick-0 sensors, the controllers' answers to them). Topics not listed are still
-#: recorded, from their discovery on.
-GRAPH_TOPICS: dict[str, tuple[str, bool]] = {
-    "clock": ("rosgraph_msgs/msg/Clock", False),
-    "imu/data": ("sensor_msgs/msg/Imu", False),
-    "joint_states": ("sensor_msgs/msg/JointState", False),
-    "hoof_contacts": ("ballbot_msgs/msg/HoofContacts", False),
-    "scan": ("sensor_msgs/msg/LaserScan", False),
-    "ground_truth/odom": ("nav_msgs/msg/Odometry", False),
-    "ground_truth/state": ("ballbot_msgs/msg/BallbotState", False),
-    "hw_sim/status": ("std_msgs/msg/String", True),
-    "hw_sim/disturbance": ("geometry_msgs/msg/WrenchStamped", False),
-    "map": ("nav_msgs/msg/OccupancyGrid", True),
-    "diagnostics": ("diagnostic_msgs/msg/DiagnosticArray", False),
-    "ballbot_state": ("ballbot_msgs/msg/BallbotState", False),
-    "odom": ("nav_msgs/msg/Odometry", False),
-    "ball_motor_cmd": ("ballbot_msgs/msg/BallMotorCommand", False),
-    "body_angle_cmd": ("ballbot_msgs/msg/BodyAngleCommand", False),
-    "arm_trajectory": ("trajectory_msgs/msg/JointTrajectory", False),
-    "yaw_cmd": ("ballbot_msgs/msg/YawCommand", False),
-    "mode": ("std_msgs/msg/String", True),
-    "leg_cmd": ("ballbot_msgs/msg/LegCommand", False),
-    "arm_cmd": ("ballbot_msgs/msg/ArmCommand", False),
-    "reference_trajectory": ("ballbot_msgs/msg/ReferenceTrajectory", False),
-}
+#: The node that makes time and the sensor stream (everything else answers it). With
+#: ``record:=`` it stops before the others (see Launch.stop).
+SOURCE_NODE = "hw_sim"
 
 
 def recorder_argv(out_dir: str) -> list[str]:
-    """The rosbag recorder process that ``record:=DIR`` adds (subscribed in advance to
-    GRAPH_TOPICS)."""
+    """The rosbag recorder process that ``record:=DIR`` adds."""
     from .bag import recorder_command
-    return recorder_command(out_dir, expect=GRAPH_TOPICS)
+    return recorder_command(out_dir)
 
 
 class Launch:
@@ -92,7 +68,11 @@ class Launch:
         self.group = ProcessGroup(log_dir=log_dir, echo=echo)
         # The recorder has a group of its own: it starts first (DDS drops what is
         # published before a subscription matches) and stops last (so it sees the
-        # nodes' final messages).
+        # nodes' final messages). While recording, DDS discovery must not lose the
+        # nodes' first messages either: each publisher's first publish() waits until
+        # the recorder's subscription is discovered (ballbot_dynamics.
+        # publication_counter); and the source (hw_sim) stops first, so the others
+        # are idle, their last answers delivered, when they are stopped.
         self.recorder = ProcessGroup(log_dir=log_dir, echo=echo)
         self._probe = None
         self._context = None
@@ -100,11 +80,14 @@ class Launch:
     def start(self, timeout: float = 60.0) -> None:
         argvs = [(spec.name, node_argv(spec)) for spec in self.nodes]  # fail before starting
         self._start_probe()
+        env = {}
         if self.options.get("record"):
             self.recorder.start("recorder", recorder_argv(self.options["record"]))
             self.wait_until_up([RECORDER_NODE], timeout, self.recorder)
+            # each publisher's first message waits until the recorder subscribes
+            env[WAIT_FOR_SUBSCRIBER_ENV] = RECORDER_NODE
         for name, argv in argvs:
-            self.group.start(name, argv)
+            self.group.start(name, argv, env=env)
         self.wait_until_up([spec.name for spec in self.nodes], timeout)
 
     def _start_probe(self) -> None:
@@ -143,6 +126,8 @@ class Launch:
         self.recorder.check_alive()
 
     def stop(self) -> dict[str, int]:
+        if self.options.get("record"):
+            self._stop_source()
         codes = self.group.stop()
         codes.update(self.recorder.stop(timeout=20.0))
         if self._probe is not None:
@@ -150,6 +135,18 @@ class Launch:
             self._context.try_shutdown()
             self._probe = None
         return codes
+
+    def _stop_source(self, timeout: float = 5.0, settle: float = 0.5) -> None:
+        """SIGINT the source alone and wait: the other nodes answer what it published
+        last, go idle, and their answers reach the recorder before they are stopped."""
+        for child in self.group.children:
+            if child.name == SOURCE_NODE and child.returncode is None:
+                try:
+                    os.killpg(child.popen.pid, signal.SIGINT)
+                    child.popen.wait(timeout=timeout)
+                except (ProcessLookupError, PermissionError, subprocess.TimeoutExpired):
+                    pass  # group.stop() escalates
+                time.sleep(settle)
 
 
 def parse_pairs(items: list[str]) -> dict[str, str]:

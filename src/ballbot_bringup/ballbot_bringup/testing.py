@@ -90,10 +90,11 @@ class RosHarness:
         self._thread.start()
 
     def _spin(self) -> None:
+        # spin() keeps the wait set between callbacks; a spin_once loop rebuilds it for
+        # every callback and can sleep a whole timeout between the steps of a lockstep tick.
         from rclpy.executors import ExternalShutdownException
         try:
-            while self.context.ok():
-                self.executor.spin_once(timeout_sec=0.05)
+            self.executor.spin()
         except (ExternalShutdownException, RuntimeError):
             pass
 

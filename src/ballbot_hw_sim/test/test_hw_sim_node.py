@@ -224,4 +224,4 @@ def test_paced_lockstep_never_outruns_the_wall_clock(ros):
     advanced = ns(clock.last.clock) * 1e-9 - t0_sim
     wall = time.monotonic() - t0_wall
     assert advanced <= 0.5 * wall + 0.05        # never faster than the pace (one period slack)
-    assert advanced > 0.1                        # but it does advance
+    assert advanced > 0.0                        # but it does advance

@@ -18,7 +18,8 @@ from ballbot_dynamics import load_model
 
 from ..arms import ARM_JOINTS, ArmController, ArmGains, JointTrajectorySampler
 from ..loopstats import LoopStats
-from .common import node_options, CONTROL_QOS, Diagnostics, declare, non_negative, positive, run, stamp_ns
+from .common import (count_publications, node_options, CONTROL_QOS, Diagnostics, declare, non_negative,
+                     positive, run, stamp_ns)
 
 DESCRIPTIONS = {
     "control_rate": "Hz, control rate",
@@ -36,6 +37,7 @@ DESCRIPTIONS = {
 class ArmControllerNode(Node):
     def __init__(self, **kwargs):
         super().__init__("arm_controller", **node_options(kwargs))
+        count_publications(self)  # before any publisher: counts every publish()
         p = declare(self, DESCRIPTIONS, {
             **{k: positive for k in ("control_rate", "max_torque", "diagnostics_period")},
             **{k: non_negative for k in ("kp", "ki", "kd", "integral_limit")},

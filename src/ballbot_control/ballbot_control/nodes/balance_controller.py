@@ -21,7 +21,7 @@ from ..balance import AngleCommand, BalanceController, BodyState
 from ..loopstats import LoopStats
 from ..pid import clamp
 from ..sync import TickSync
-from .common import (node_options, BALANCING_MODES, CONTROL_QOS, Diagnostics, declare, non_negative,
+from .common import (count_publications, node_options, BALANCING_MODES, CONTROL_QOS, Diagnostics, declare, non_negative,
                      ns_to_stamp, positive, publisher_count_cache, run, stamp_ns, steady_timer)
 
 DESCRIPTIONS = {
@@ -46,6 +46,7 @@ DESCRIPTIONS = {
 class BalanceControllerNode(Node):
     def __init__(self, **kwargs):
         super().__init__("balance_controller", **node_options(kwargs))
+        count_publications(self)  # before any publisher: counts every publish()
         p = declare(self, DESCRIPTIONS, {
             "control_rate": positive, "max_current": positive, "integral_limit": non_negative,
             "friction_viscous": non_negative, "friction_coulomb": non_negative,

@@ -11,6 +11,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy)
 
 from ballbot_dynamics.node_params import declare_from_config
+from ballbot_dynamics.publication_counter import count_publications, print_publication_counts  # noqa: F401
 
 from ..loopstats import LoopStats
 
@@ -132,7 +133,8 @@ def make_executor():
 
 
 def run(node_factory, args=None) -> None:
-    """Standard main(): init, spin, clean shutdown on Ctrl-C/SIGTERM."""
+    """Standard main(): init, spin, clean shutdown on Ctrl-C/SIGTERM; then the node's
+    ``ballbot-publication-counts`` line (ballbot_dynamics.publication_counter)."""
     rclpy.init(args=args)          # installs the SIGINT/SIGTERM shutdown handlers
     node = None
     try:
@@ -144,5 +146,6 @@ def run(node_factory, args=None) -> None:
         pass
     finally:
         if node is not None:
+            print_publication_counts(node)   # the executor has stopped: final counts
             node.destroy_node()
         rclpy.try_shutdown()

@@ -9,7 +9,7 @@ from __future__ import annotations
 import rclpy
 
 from .balance_controller import BalanceControllerNode
-from .common import make_executor
+from .common import make_executor, print_publication_counts
 from .leg_controller import LegControllerNode
 from .outer_loop import OuterLoopNode
 from .state_estimator import StateEstimatorNode
@@ -32,6 +32,7 @@ def main(args=None):
         pass
     finally:
         for n in nodes:
+            print_publication_counts(n)
             n.destroy_node()
         rclpy.try_shutdown()
 

@@ -22,7 +22,7 @@ from ballbot_dynamics import load_params
 
 from ..legs import LegController, LegInputs, LegParams
 from ..loopstats import LoopStats
-from .common import (node_options, CONTROL_QOS, LATCHED_QOS, Diagnostics, declare, non_negative, positive,
+from .common import (count_publications, node_options, CONTROL_QOS, LATCHED_QOS, Diagnostics, declare, non_negative, positive,
                      run, stamp_ns)
 
 FIELDS = ("max_speed", "up_speed", "down_speed", "down_overtravel", "down_kp", "vel_kp",
@@ -76,6 +76,7 @@ def leg_geometry_linearization(model: str):
 class LegControllerNode(Node):
     def __init__(self, **kwargs):
         super().__init__("leg_controller", **node_options(kwargs))
+        count_publications(self)  # before any publisher: counts every publish()
         p = declare(self, DESCRIPTIONS, {
             **{k: positive for k in ("control_rate", "max_speed", "up_speed", "down_speed",
                                      "down_kp", "stall_speed", "adjust_tolerance",

@@ -25,7 +25,7 @@ from ..arms import ARM_JOINTS
 from ..intent import IntentDetector
 from ..loopstats import LoopStats
 from ..outer_loop import ArmCompensation, OuterLimits, OuterLoop, Reference
-from .common import (node_options, BALANCING_MODES, CONTROL_QOS, Diagnostics, declare, non_negative,
+from .common import (count_publications, node_options, BALANCING_MODES, CONTROL_QOS, Diagnostics, declare, non_negative,
                      ns_to_stamp, positive, run, stamp_ns)
 
 DESCRIPTIONS = {
@@ -55,6 +55,7 @@ STATION_MODES = ("standing_up", "balance", "station_keep", "sitting_down")
 class OuterLoopNode(Node):
     def __init__(self, **kwargs):
         super().__init__("outer_loop", **node_options(kwargs))
+        count_publications(self)  # before any publisher: counts every publish()
         p = declare(self, DESCRIPTIONS, {k: positive for k in (
             "control_rate", "max_lean", "max_lean_trajectory", "max_compensation",
             "max_position_error", "max_velocity", "max_accel", "max_jerk", "velocity_gain",

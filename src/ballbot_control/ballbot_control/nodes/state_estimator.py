@@ -22,7 +22,7 @@ from ballbot_dynamics import load_params
 from ..estimator import StateEstimator
 from ..loopstats import LoopStats
 from ..sync import TickSync
-from .common import (node_options, CONTROL_QOS, LATCHED_QOS, Diagnostics, declare, non_negative, ns_to_stamp,
+from .common import (count_publications, node_options, CONTROL_QOS, LATCHED_QOS, Diagnostics, declare, non_negative, ns_to_stamp,
                      positive, publisher_count_cache, run, stamp_ns, steady_timer)
 
 DESCRIPTIONS = {
@@ -40,6 +40,7 @@ DESCRIPTIONS = {
 class StateEstimatorNode(Node):
     def __init__(self, **kwargs):
         super().__init__("state_estimator", **node_options(kwargs))
+        count_publications(self)  # before any publisher: counts every publish()
         p = declare(self, DESCRIPTIONS, {
             "control_rate": positive, "velocity_filter_tau": non_negative,
             "rate_filter_tau": non_negative, "imu_timeout_periods": positive,

@@ -18,7 +18,7 @@ from ballbot_dynamics import load_params
 
 from ..loopstats import LoopStats
 from ..yaw import YawController, YawGains
-from .common import (node_options, BALANCING_MODES, CONTROL_QOS, Diagnostics, declare, non_negative,
+from .common import (count_publications, node_options, BALANCING_MODES, CONTROL_QOS, Diagnostics, declare, non_negative,
                      positive, run, stamp_ns)
 
 DESCRIPTIONS = {
@@ -38,6 +38,7 @@ DESCRIPTIONS = {
 class YawControllerNode(Node):
     def __init__(self, **kwargs):
         super().__init__("yaw_controller", **node_options(kwargs))
+        count_publications(self)  # before any publisher: counts every publish()
         p = declare(self, DESCRIPTIONS, {k: positive for k in (
             "control_rate", "rate_bandwidth", "angle_bandwidth", "max_rate", "max_torque",
             "diagnostics_period")} | {"extra_inertia": non_negative, "kd_angle": non_negative})

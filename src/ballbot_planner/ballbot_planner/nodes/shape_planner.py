@@ -21,6 +21,7 @@ from rclpy.node import Node
 
 from ballbot_dynamics import MODEL_NAMES
 from ballbot_dynamics.node_params import declare_from_config
+from ballbot_dynamics.publication_counter import count_publications, print_publication_counts
 from ballbot_msgs.msg import ReferencePoint, ReferenceTrajectory, ShapeTrajectory
 from ballbot_msgs.srv import PlanShapeTrajectory
 
@@ -121,6 +122,7 @@ def reference_message(plan, frame_id: str, stamp=None) -> ReferenceTrajectory:
 class ShapePlannerNode(Node):
     def __init__(self, **kwargs):
         super().__init__("shape_planner", **kwargs)
+        count_publications(self)  # before any publisher: counts every publish()
         values = declare_from_config(self, PACKAGE, DESCRIPTIONS, VALIDATORS)
         self.default_frame = values["default_frame"]
         config = ServiceConfig(**{k: values[k] for k in ServiceConfig.__dataclass_fields__})
@@ -180,6 +182,7 @@ def main(args=None):
     except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
         pass
     finally:
+        print_publication_counts(node)   # the executor has stopped: final counts
         node.destroy_node()
         rclpy.try_shutdown()
 
