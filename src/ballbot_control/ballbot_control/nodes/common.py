@@ -144,6 +144,11 @@ def run(node_factory, args=None) -> None:
         executor.spin()
     except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
         pass
+    except RuntimeError:
+        # SIGINT shuts the context down under the executor; rclpy can then fail to
+        # take a message that was in flight. That is a clean stop, not an error.
+        if rclpy.ok():
+            raise
     finally:
         if node is not None:
             print_publication_counts(node)   # the executor has stopped: final counts

@@ -545,6 +545,11 @@ def main(args=None) -> None:
         rclpy.spin(node)
     except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
         pass
+    except RuntimeError:
+        # SIGINT shuts the context down under the executor; rclpy can then fail to
+        # take a message that was in flight. That is a clean stop, not an error.
+        if rclpy.ok():
+            raise
     except (MapError, ValueError) as exc:
         print(f"hw_sim: {exc}", file=sys.stderr)
         code = 1

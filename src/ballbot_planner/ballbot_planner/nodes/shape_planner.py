@@ -181,6 +181,11 @@ def main(args=None):
         rclpy.spin(node)
     except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
         pass
+    except RuntimeError:
+        # SIGINT shuts the context down under the executor; rclpy can then fail to
+        # take a message that was in flight. That is a clean stop, not an error.
+        if rclpy.ok():
+            raise
     finally:
         print_publication_counts(node)   # the executor has stopped: final counts
         node.destroy_node()
