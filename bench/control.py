@@ -1,28 +1,39 @@
 """Benchmark of the control graph (``./ballbot bench control``).
 
 hw_sim + state_estimator + balance_controller + outer_loop + yaw_controller +
-leg_controller as separate processes, balancing in place (seeded IMU noise on):
+leg_controller balancing in place (seeded IMU noise on), in two deployments with the
+same nodes, topics and parameters:
+
+* ``graph``: every node its own process (the reference graph of the launch files);
+* ``stack``: the five balancing nodes composed in one ``control_stack`` process (one
+  executor; hw_sim stays a process), as a component container would run them.
+
+Measured for each:
 
 * lockstep at 200 Hz and at 500 Hz: simulated seconds per wall second
-  (``graph.lockstep_200hz.realtime_factor``, target 3x);
-* real-time mode at 500 Hz: the fraction of control periods whose ball command did not
-  arrive before the next period's sensors (``graph.realtime_500hz.missed_fraction``,
-  target < 1 %), as seen by an observer subscribed to both, and the p99 jitter of the
-  command stream (|inter-arrival - period|, ms).
-``quick=True`` runs 1.5 simulated / 3 wall seconds per case.
+  (``*.lockstep_200hz.realtime_factor``, target 3x on 2 cores);
+* real-time mode at 500 Hz (and 200 Hz): the fraction of control periods that hw_sim
+  integrated without the ball command answering that period's sensors
+  (``*.realtime_500hz.missed_fraction``, target < 1 %; counted by hw_sim itself, the
+  point of use, as diagnostics ``ball_cmd_late`` / ``ball_cmd_periods``), the p99 loop
+  jitter of balance_controller (|wall interval between its steps - period|, from its
+  own diagnostics), and whether the robot stayed up.
+
+The observer follows time on ``clock`` only (``GraphRun(record_states=False)``), so it
+adds as little as possible to the graph it measures. ``quick=True`` runs 1.5 simulated /
+3 wall seconds per case.
 """
 from __future__ import annotations
 
 import os
 import time
 
-import numpy as np
-
-from ballbot_control.graph_run import GraphRun
+from ballbot_bringup.graph_run import GraphRun
 
 
-def _lockstep(rate: float, sim_seconds: float) -> dict:
-    with GraphRun(rate=rate, lockstep=True, legs_down=False) as g:
+def _lockstep(rate: float, sim_seconds: float, stack: bool) -> dict:
+    with GraphRun(rate=rate, lockstep=True, legs_down=False, stack=stack,
+                  record_states=False) as g:
         g.wait_started()
         g.advance(1.0)
         t0, w0 = g.now(), time.monotonic()
@@ -33,32 +44,28 @@ def _lockstep(rate: float, sim_seconds: float) -> dict:
     return {"factor": sim / wall, "fallen": fallen}
 
 
-def _realtime(rate: float, wall_seconds: float) -> dict:
-    with GraphRun(rate=rate, lockstep=False, legs_down=False, timing=True) as g:
+def _diag_int(g, name: str, key: str) -> int:
+    return int(g.rec.diagnostics.get(name, {}).get(key, 0))
+
+
+def _realtime(rate: float, wall_seconds: float, stack: bool) -> dict:
+    with GraphRun(rate=rate, lockstep=False, legs_down=False, stack=stack,
+                  record_states=False) as g:
         g.wait_started()
         g.advance(g.now() + 1.0)
-        g.rec.truth_arrivals.clear()
-        g.rec.cmd_arrivals.clear()
+        time.sleep(1.2)     # a fresh hw_sim diagnostics message (every 1 s of sim time)
+        late0 = _diag_int(g, "hw_sim: timing", "ball_cmd_late")
+        periods0 = _diag_int(g, "hw_sim: timing", "ball_cmd_periods")
         time.sleep(wall_seconds)
-        truth = list(g.rec.truth_arrivals)
-        cmds = list(g.rec.cmd_arrivals)
+        time.sleep(1.2)
+        late = _diag_int(g, "hw_sim: timing", "ball_cmd_late") - late0
+        periods = _diag_int(g, "hw_sim: timing", "ball_cmd_periods") - periods0
+        balance = g.rec.diagnostics.get("balance_controller", {})
+        timing = g.rec.diagnostics.get("hw_sim: timing", {})
         fallen = g.latest_status == "fallen"
-    period_ns = int(round(1e9 / rate))
-    ticks = {k: w for k, w in truth}
-    arrival = {}
-    for k, w in cmds:
-        arrival.setdefault(k, w)
-    stamps = sorted(ticks)[:-1]
-    missed = 0
-    for k in stamps:
-        nxt = ticks.get(k + period_ns)
-        a = arrival.get(k)
-        if a is None or (nxt is not None and a > nxt):
-            missed += 1
-    w = np.array(sorted(arrival.values()))
-    jitter = np.abs(np.diff(w) - 1.0 / rate) if len(w) > 2 else np.array([np.nan])
-    return {"missed": missed / max(1, len(stamps)), "ticks": len(stamps),
-            "jitter_p99_ms": float(np.percentile(jitter, 99) * 1e3), "fallen": fallen}
+    return {"missed": late / periods if periods else float("nan"), "periods": periods,
+            "jitter_p99_ms": float(balance.get("jitter_p99_ms", "nan")),
+            "rtf": float(timing.get("achieved_real_time_factor", "nan")), "fallen": fallen}
 
 
 def run(quick: bool = False) -> list[dict]:
@@ -66,18 +73,24 @@ def run(quick: bool = False) -> list[dict]:
     sim_s = 1.5 if quick else 10.0
     wall_s = 3.0 if quick else 15.0
     out = []
-    for rate in (200.0, 500.0):
-        r = _lockstep(rate, sim_s)
-        out.append({"metric": f"graph.lockstep_{int(rate)}hz.realtime_factor", "value": r["factor"],
-                    "unit": "x", "target": 3.0 if rate == 200.0 else None, "better": "higher",
-                    "note": f"{sim_s} simulated s balancing" + (", FELL" if r["fallen"] else "")})
-    r = _realtime(500.0, wall_s)
-    out.append({"metric": "graph.realtime_500hz.missed_fraction", "value": r["missed"], "unit": "1",
-                "target": 0.01, "better": "lower",
-                "note": f"{r['ticks']} periods over {wall_s} wall s" + (", FELL" if r["fallen"] else "")})
-    out.append({"metric": "graph.realtime_500hz.jitter_p99_ms", "value": r["jitter_p99_ms"],
-                "unit": "ms", "target": None, "better": "lower",
-                "note": "p99 |ball_motor_cmd inter-arrival - 2 ms| at an observer"})
+    for deployment, stack in (("graph", False), ("stack", True)):
+        for rate in (200.0, 500.0):
+            r = _lockstep(rate, sim_s, stack)
+            out.append({"metric": f"{deployment}.lockstep_{int(rate)}hz.realtime_factor",
+                        "value": r["factor"], "unit": "x",
+                        "target": 3.0 if rate == 200.0 else None, "better": "higher",
+                        "note": f"{sim_s} simulated s balancing" + (", FELL" if r["fallen"] else "")})
+        for rate in (500.0, 200.0):
+            r = _realtime(rate, wall_s, stack)
+            hz = int(rate)
+            note = (f"{r['periods']} periods over {wall_s} wall s, hw_sim at {r['rtf']:.2f}x real time"
+                    + (", FELL" if r["fallen"] else ""))
+            out.append({"metric": f"{deployment}.realtime_{hz}hz.missed_fraction", "value": r["missed"],
+                        "unit": "1", "target": 0.01 if rate == 500.0 else None, "better": "lower",
+                        "note": note})
+            out.append({"metric": f"{deployment}.realtime_{hz}hz.jitter_p99_ms",
+                        "value": r["jitter_p99_ms"], "unit": "ms", "target": None, "better": "lower",
+                        "note": "p99 |interval between balance_controller steps - period| (its diagnostics)"})
     return out
 
 

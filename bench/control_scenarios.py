@@ -2,7 +2,7 @@
 
 hw_sim (seeded IMU noise on, friction on, lockstep) + state_estimator +
 balance_controller + outer_loop + yaw_controller + leg_controller (+ arm_controller)
-as processes (ballbot_control.graph_run.GraphRun); every number below is computed from
+as processes (ballbot_bringup.graph_run.GraphRun); every number below is computed from
 hw_sim's ground truth (``ground_truth/state``), never from the controllers' estimate.
 
     ./ballbot exec -- python bench/control_scenarios.py [SCENARIO ...] [--rate HZ] [--quick]
@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ballbot_control.graph_run import GraphRun
+from ballbot_bringup.graph_run import GraphRun
 
 ROOT = Path(__file__).resolve().parent.parent
 LOGS = ROOT / "out" / "control_scenarios"

@@ -26,7 +26,7 @@ frictionless.
 
 4.3 experiments, node graph in lockstep: hw_sim + state_estimator + balance_controller +
 outer_loop + yaw_controller + leg_controller (+ arm_controller) via
-``ballbot_control.graph_run.GraphRun``, plus shape_planner started in the same
+``ballbot_bringup.graph_run.GraphRun``, with shape_planner (``planner=True``) in the same
 ProcessGroup. The robot starts balancing (legs up), set_mode navigate, then
 shape_planner/plan with publish=true (frame odom, positions relative to the estimated
 position from ballbot_state); outer_loop tracks the published reference and forwards
@@ -192,7 +192,7 @@ class Experiment:
     """One graph run: GraphRun + shape_planner, plan on request, record, measure."""
 
     def __init__(self, name, model="ballbot_3d_arms", settle=3.0):
-        from ballbot_control.graph_run import GraphRun, _node_argv
+        from ballbot_bringup.graph_run import GraphRun
 
         self.name, self.model, self.settle = name, model, settle
         arms = model == "ballbot_3d_arms"
@@ -200,9 +200,9 @@ class Experiment:
         # long plan (the arms model takes 15-90 s on 2 shared cores) starves the
         # controllers, the watchdog fires and the robot falls (seen with the default 0.5 s)
         self.g = GraphRun(rate=RATE, lockstep=True, model=model, legs_down=False, arms=arms,
-                          log_dir=OUT / "logs" / name, hw_params={"lockstep_timeout": 60.0})
-        self.g.group.start("shape_planner", _node_argv(
-            "ballbot_planner", "shape_planner", {"use_sim_time": True, "preload_models": [model]}))
+                          log_dir=OUT / "logs" / name, hw_params={"lockstep_timeout": 60.0},
+                          planner=True,
+                          node_params={"shape_planner": {"preload_models": [model]}})
         from ballbot_msgs.msg import BodyAngleCommand, ReferenceTrajectory
         from ballbot_msgs.srv import PlanShapeTrajectory
         from rclpy.qos import QoSProfile, ReliabilityPolicy

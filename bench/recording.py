@@ -3,15 +3,13 @@
 ``./ballbot launch sim lockstep:=true legs_down:=false record:=DIR`` (the Launch class),
 balancing in place for 60 simulated seconds (``quick``: 5), then stopped as Ctrl-C
 stops it. Every node prints its per-topic publish() counts on shutdown
-(ballbot_dynamics.publication_counter); they are compared with the bag's per-topic
+(ballbot_common.publication_counter); they are compared with the bag's per-topic
 counts:
 
 * ``graph.recording_60s.lost_messages``: messages published by our nodes but missing
-  from the bag (target 0); a publish() cut short by the SIGINT (it may or may not have
-  sent its message; listed as ``interrupted`` by the node) is lost only if the bag
-  lacks it and it was counted;
-* ``graph.recording_60s.extra_messages``: in the bag beyond the counts (target 0, up
-  to the interrupted calls);
+  from the bag (target 0; the nodes stop gracefully, ballbot_common.node_main, so
+  nothing they published, even in the tick the SIGINT came, may be missing);
+* ``graph.recording_60s.extra_messages``: in the bag beyond the counts (target 0);
 * ``graph.recording_60s.published`` / ``.recorded``: totals, and the wall time.
 
 ``/rosout`` and ``/parameter_events`` are not compared: rclpy publishes them itself and
@@ -57,7 +55,7 @@ def measure(sim_seconds: float, workdir: Path, timeout: float = 600.0) -> dict:
     import rclpy
     from ballbot_bringup import bagio
     from ballbot_bringup.launcher import Launch
-    from ballbot_dynamics.publication_counter import parse_publication_counts
+    from ballbot_common.publication_counter import parse_publication_counts
 
     workdir = Path(workdir)
     bag, logs = workdir / "bag", workdir / "logs"
@@ -99,8 +97,8 @@ def measure(sim_seconds: float, workdir: Path, timeout: float = 600.0) -> dict:
     info = bagio.bag_info(bag)
     recorded = {t.name: t.count for t in info.topics}
     lost = {t: n - recorded.get(t, 0) for t, n in published.items() if recorded.get(t, 0) < n}
-    extra = {t: recorded.get(t, 0) - n - interrupted.get(t, 0) for t, n in published.items()
-             if recorded.get(t, 0) > n + interrupted.get(t, 0)}
+    extra = {t: recorded.get(t, 0) - n for t, n in published.items()
+             if recorded.get(t, 0) > n}
     return {"published": published, "recorded": recorded, "interrupted": interrupted,
             "lost": lost, "extra": extra, "by_node": by_node, "codes": codes,
             "sim_s": sim, "wall_s": wall, "startup_s": w1 - w0, "bag": str(bag)}
@@ -121,13 +119,13 @@ def run(quick: bool = False) -> list[dict]:
     if r["lost"]:
         note += f"; lost per topic {r['lost']}"
     if r["interrupted"]:
-        note += f"; publish() cut short by SIGINT {r['interrupted']}"
+        note += f"; publish() calls cut short (a bug) {r['interrupted']}"
     return [
         {"metric": f"{name}.lost_messages", "value": sum(r["lost"].values()), "unit": "msgs",
          "target": 0, "better": "lower", "note": note},
         {"metric": f"{name}.extra_messages", "value": sum(r["extra"].values()), "unit": "msgs",
          "target": 0, "better": "lower",
-         "note": "in the bag beyond the publishers' counts (and their interrupted calls)"},
+         "note": "in the bag beyond the publishers' counts"},
         {"metric": f"{name}.published", "value": total_pub, "unit": "msgs", "target": None,
          "better": "higher", "note": "publish() calls of all nodes, all topics"},
         {"metric": f"{name}.recorded", "value": total_rec, "unit": "msgs", "target": None,

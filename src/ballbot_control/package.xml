@@ -8,6 +8,7 @@
   <license>Apache-2.0</license>
 
   <depend>ballbot_dynamics</depend>
+  <depend>ballbot_common</depend>
   <depend>ballbot_msgs</depend>
   <exec_depend>ballbot_hw_sim</exec_depend>  <!-- leg geometry (legs.py) of the robot description -->
   <depend>rclpy</depend>

@@ -8,6 +8,7 @@
   <license>Apache-2.0</license>
 
   <depend>ballbot_dynamics</depend>
+  <depend>ballbot_common</depend>
   <depend>ballbot_msgs</depend>
   <depend>rclpy</depend>
   <depend>rosgraph_msgs</depend>

@@ -152,13 +152,13 @@ class Recorder:
 
     # --------------------------------------------------------------- control
     def start(self) -> "Recorder":
-        from rclpy.executors import SingleThreadedExecutor
+        from ballbot_common.executor import make_executor
         self._writer = BagWriter(self.output)  # refuses an existing directory
         self._context, self._own_context = _init_context(self._context_arg)
         import rclpy
         self.node = rclpy.create_node(self.node_name, context=self._context,
                                       start_parameter_services=False)
-        self._executor = SingleThreadedExecutor(context=self._context)
+        self._executor = make_executor(context=self._context)
         self._executor.add_node(self.node)
         self.started_ns = time.time_ns()
         self._discover()

@@ -44,7 +44,7 @@ class DemoClient:
 
     def __init__(self):
         import rclpy
-        from rclpy.executors import SingleThreadedExecutor
+        from ballbot_common.executor import make_executor
         from rclpy.parameter import Parameter
         from rclpy.qos import QoSProfile, ReliabilityPolicy
 
@@ -55,7 +55,7 @@ class DemoClient:
         rclpy.init(context=self.context)
         self.node = rclpy.create_node("ballbot_demo", context=self.context, parameter_overrides=[
             Parameter("use_sim_time", Parameter.Type.BOOL, True)])
-        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor = make_executor(context=self.context)
         self.executor.add_node(self.node)
         self.lock = threading.Lock()
         self.state = None          # latest estimated BallbotState

@@ -1,8 +1,9 @@
 """The launch descriptions, written once (ROS-free).
 
-``./ballbot launch NAME`` (ballbot_bringup.launcher) and the ``launch_ros`` files in
-``launch/`` (``ros2 launch ballbot_bringup sim.launch.py`` on an apt install) both
-build their processes from :func:`describe`. A node's parameters come from its own
+``./ballbot launch NAME`` (ballbot_bringup.launcher), the ``launch_ros`` files in
+``launch/`` (``ros2 launch ballbot_bringup sim.launch.py`` on an apt install) and the
+benches' harness (ballbot_bringup.graph_run.GraphRun, which adds its own overrides
+with :func:`with_params`) all build their processes from :func:`describe`. A node's parameters come from its own
 package's ``config/<executable>.yaml`` (the defaults it declares) plus the overrides
 that the launch options imply here.
 """
@@ -137,11 +138,21 @@ def describe(name: str, pairs: dict[str, str] | None = None) -> tuple[list[NodeS
     return nodes, options
 
 
+def with_params(node: NodeSpec, params: dict[str, Any]) -> NodeSpec:
+    """A copy of ``node`` with ``params`` added to its overrides, typed and checked as
+    :func:`describe` does (an int for an int parameter, a float for a float one; a
+    parameter the node does not declare is refused)."""
+    spec = NodeSpec(node.package, node.executable, {**node.params, **params},
+                    dict(node.remaps))
+    _coerce_to_declared(spec)
+    return spec
+
+
 def _coerce_to_declared(node: NodeSpec) -> None:
     """Give each override the type the node declares (a rate of 200 for an int
     parameter, 200.0 for a float one): rclpy refuses a parameter of another type.
     Parameters the node does not declare are a bug in this file: refuse them."""
-    from ballbot_dynamics.node_params import node_defaults
+    from ballbot_common.node_params import node_defaults
     try:
         declared = node_defaults(node.package, node.executable)
     except (FileNotFoundError, ValueError):

@@ -29,9 +29,8 @@ def node_argv(spec: graph.NodeSpec) -> list[str]:
     """The command line of one node: executable, params file, overrides, remaps."""
     argv = [str(find_executable(spec.package, spec.executable)), "--ros-args",
             "-r", f"__node:={spec.name}"]
-    package, rel = spec.params_file
-    params_file = package_share(package) / rel
-    if params_file.exists():
+    params_file = _params_file(spec)
+    if params_file is not None:
         argv += ["--params-file", str(params_file)]
     for key, value in spec.params.items():
         argv += ["-p", f"{key}:={_param_text(value)}"]
@@ -40,9 +39,33 @@ def node_argv(spec: graph.NodeSpec) -> list[str]:
     return argv
 
 
+def composed_argv(package: str, executable: str, specs: list[graph.NodeSpec]) -> list[str]:
+    """The command line of one executable hosting several nodes (ballbot_control's
+    ``control_stack``): each node's params file, overrides and remaps addressed to it
+    by name (``-p node:key:=value``), so every node gets what ``node_argv`` gives it."""
+    argv = [str(find_executable(package, executable)), "--ros-args"]
+    for spec in specs:
+        params_file = _params_file(spec)
+        if params_file is not None:
+            argv += ["--params-file", str(params_file)]
+        for key, value in spec.params.items():
+            argv += ["-p", f"{spec.name}:{key}:={_param_text(value)}"]
+        for src, dst in spec.remaps.items():
+            argv += ["-r", f"{spec.name}:{src}:={dst}"]
+    return argv
+
+
+def _params_file(spec: graph.NodeSpec) -> Path | None:
+    package, rel = spec.params_file
+    path = package_share(package) / rel
+    return path if path.exists() else None
+
+
 def _param_text(value) -> str:
     if isinstance(value, bool):
         return "true" if value else "false"
+    if isinstance(value, (list, tuple)):
+        return "[" + ",".join(_param_text(v) for v in value) + "]"
     return str(value)
 
 
@@ -70,9 +93,11 @@ class Launch:
         # published before a subscription matches) and stops last (so it sees the
         # nodes' final messages). While recording, DDS discovery must not lose the
         # nodes' first messages either: each publisher's first publish() waits until
-        # the recorder's subscription is discovered (ballbot_dynamics.
+        # the recorder's subscription is discovered (ballbot_common.
         # publication_counter); and the source (hw_sim) stops first, so the others
-        # are idle, their last answers delivered, when they are stopped.
+        # are idle, their last answers delivered, when they are stopped. Each node's
+        # stop is graceful (ballbot_common.node_main): it waits until its messages
+        # are acknowledged before it leaves the graph.
         self.recorder = ProcessGroup(log_dir=log_dir, echo=echo)
         self._probe = None
         self._context = None

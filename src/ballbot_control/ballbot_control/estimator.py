@@ -11,6 +11,11 @@
   else a finite difference, then an optional first-order low-pass).
 * Yaw: the body's heading in odom is psi (continuous, not wrapped, so multi-turn
   commands are meaningful); its rate from the gyros (or the yaw joint's rate).
+* Re-anchoring (``reset_ns`` of ``update``, from hw_sim's ``hw_sim/reset_marker``): the
+  stamp of the first tick after the latest simulator reset. The update of that tick
+  (or, if its marker came late, of the first tick that sees it) starts from scratch,
+  as at start-up: odom's origin moves to the drive unit's new pose, the rate filters
+  restart. Each reset stamp is applied once; time going back forgets them.
 """
 from __future__ import annotations
 
@@ -119,6 +124,7 @@ class StateEstimator:
         self.vtau = float(velocity_filter_tau)
         self.rtau = float(rate_filter_tau)
         self.reset()
+        self.anchor_reset_ns: int | None = None      # the reset stamp applied last
 
     def reset(self) -> None:
         self.origin: tuple[float, float] | None = None
@@ -128,12 +134,25 @@ class StateEstimator:
         self.last_t: float | None = None
         self.state = EstimatedState()
 
+    def reanchor_due(self, stamp_ns: int, reset_ns: int | None) -> bool:
+        """Whether the update of ``stamp_ns`` must restart odom for ``reset_ns``: a
+        reset (stamp > 0) at or before this tick that has not been applied yet."""
+        if reset_ns is None or reset_ns <= 0 or reset_ns > stamp_ns:
+            return False
+        return self.anchor_reset_ns is None or reset_ns > self.anchor_reset_ns
+
     def update(self, stamp_ns: int, quat_xyzw, gyro_body, joints: dict,
-               hoofs=None) -> EstimatedState:
-        """``joints``: name -> (position, velocity or None). Returns the new estimate."""
+               hoofs=None, reset_ns: int | None = None) -> EstimatedState:
+        """``joints``: name -> (position, velocity or None); ``reset_ns``: the stamp of the
+        first tick after the latest simulator reset (None or 0: none). Returns the new
+        estimate."""
         t = stamp_ns * 1e-9
         if self.last_t is not None and t < self.last_t:
-            self.reset()                              # time went back: a simulator reset
+            self.reset()                              # time went back: a simulator restart
+            self.anchor_reset_ns = None
+        if self.reanchor_due(stamp_ns, reset_ns):
+            self.reset()                              # hw_sim/reset: odom restarts here
+            self.anchor_reset_ns = int(reset_ns)
         dt = 0.0 if self.last_t is None else t - self.last_t
         self.last_t = t
         psi, psi_vel = joints.get("yaw", (0.0, None))

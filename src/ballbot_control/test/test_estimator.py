@@ -66,3 +66,45 @@ def test_finite_difference_rates_and_reset_on_time_going_back():
     assert s.theta_x_rate == pytest.approx(1.0)
     s = est.update(5_000_000, q, (0, 0, 0), {"ball_x": (3.0, None)})   # reset
     assert s.x == pytest.approx(0.0) and s.theta_x_rate == 0.0
+
+
+def _joints(th_x, th_y=0.0, psi=0.0):
+    return {"ball_x": (th_x, None), "ball_y": (th_y, None), "yaw": (psi, None)}
+
+
+def test_reset_marker_re_anchors_odom_at_exactly_its_tick_once():
+    """hw_sim/reset_marker: the update of the marked tick restarts odom at the new pose;
+    later ticks carrying the same marker track from there; a future or absent marker
+    changes nothing."""
+    r, P = 0.1, 5_000_000
+    est = StateEstimator(r, velocity_filter_tau=0.02)
+    q = (0, 0, 0, 1)
+    for k in range(10):                                   # rolling +x at 1 rad/s
+        s = est.update(k * P, q, (0, 0, 0), _joints(0.005 * k), reset_ns=0)
+    assert s.x == pytest.approx(r * 0.045) and s.vx > 0
+    # the marker of a reset at tick 12 is not due at tick 10 and 11
+    s = est.update(10 * P, q, (0, 0, 0), _joints(0.05), reset_ns=12 * P)
+    s = est.update(11 * P, q, (0, 0, 0), _joints(0.055), reset_ns=12 * P)
+    assert s.x == pytest.approx(r * 0.055)
+    # tick 12: teleported (encoders anywhere, robot at rest): odom restarts here
+    s = est.update(12 * P, q, (0, 0, 0), _joints(7.0, -3.0, 0.0), reset_ns=12 * P)
+    assert (s.x, s.y, s.vx, s.vy) == (0.0, 0.0, 0.0, 0.0)
+    s = est.update(13 * P, q, (0, 0, 0), _joints(7.01, -3.0), reset_ns=12 * P)
+    assert s.x == pytest.approx(r * 0.01) and s.y == pytest.approx(0.0)   # applied once
+    s = est.update(14 * P, q, (0, 0, 0), _joints(7.02, -3.0), reset_ns=None)
+    assert s.x == pytest.approx(r * 0.02)
+
+
+def test_a_late_reset_marker_applies_at_the_first_tick_that_carries_it():
+    est = StateEstimator(0.1)
+    q = (0, 0, 0, 1)
+    est.update(0, q, (0, 0, 0), _joints(0.0), reset_ns=0)
+    est.update(5, q, (0, 0, 0), _joints(1.0), reset_ns=0)   # its marker came late (stale)
+    s = est.update(10, q, (0, 0, 0), _joints(1.5), reset_ns=5)
+    assert s.x == 0.0
+    s = est.update(15, q, (0, 0, 0), _joints(1.6), reset_ns=5)
+    assert s.x == pytest.approx(0.01)
+    # time going back (a restarted simulator) forgets the applied reset stamps
+    s = est.update(0, q, (0, 0, 0), _joints(4.0), reset_ns=0)
+    s = est.update(5, q, (0, 0, 0), _joints(4.1), reset_ns=5)
+    assert s.x == 0.0

@@ -1,5 +1,7 @@
 """Whole loop through processes: hw_sim (lockstep, noise on) + the control nodes."""
 import math
+import threading
+import time
 
 import pytest
 from ballbot_msgs.msg import BallbotState
@@ -9,33 +11,265 @@ pytestmark = [pytest.mark.graph, pytest.mark.slow]
 
 CONTROLLERS = ("state_estimator", "balance_controller", "outer_loop", "yaw_controller",
                "leg_controller")
+RELIABLE = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+
+
+def _t(msg) -> float:
+    return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+
+
+def _ns(msg) -> int:
+    return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+
+
+#: wall s a controller waits for a tick's companion message: the lockstep contract
+#: (hw_sim's lockstep_timeout) rather than the real-time default 0.02 s, which a loaded
+#: 2-core machine can exceed (measured: two runs parted at 3.3 s once in three); and
+#: for the start (first tick, hw_sim's tick 0): DDS discovery under load took more than
+#: the default 5 s here (measured: the outer loop's commands reached the balance
+#: controller only after 2 s in 2 of 6 runs)
+START_S = 30.0
+LOCKSTEP_SYNC = {n: {"sync_timeout": 2.0, "start_timeout": START_S}
+                 for n in ("state_estimator", "balance_controller")}
+
+
+def _observer(ros, name):
+    """A node with its subscriptions made before the executor sees it (a subscription
+    made on a node that is already spinning may wait a while for the next wait set)."""
+    import rclpy
+
+    return rclpy.create_node(name, context=ros.context)
+
+
+def _start_graph(graph, ros, observed, hw_params: dict):
+    """The controllers, then (once the observer has discovered the state estimator, so
+    that it is not far behind the graph in DDS discovery) hw_sim in lockstep."""
+    for exe in CONTROLLERS:
+        graph.start("ballbot_control", exe,
+                    params={"use_sim_time": True, **LOCKSTEP_SYNC.get(exe, {})})
+    ros.wait_for(lambda: graph.check_alive() or observed.get_publisher_count() > 0, 120.0,
+                 "the observer to discover the state estimator")
+    graph.start("ballbot_hw_sim", "hw_sim", params={
+        "lockstep": True, "lockstep_start_timeout": START_S, "initial.legs_down": False,
+        "initial.x": 0.0, "initial.y": 0.0, **hw_params})
 
 
 def test_balances_in_lockstep_through_the_graph(graph, ros):
-    for exe in CONTROLLERS:
-        graph.start("ballbot_control", exe, params={"use_sim_time": True})
-    graph.start("ballbot_hw_sim", "hw_sim", params={
-        "lockstep": True, "initial.legs_down": False, "initial.x": 0.0, "initial.y": 0.0,
-        "initial.pitch": 0.02, "seed": 3})
-    obs = ros.node("observer")
+    obs = _observer(ros, "observer")
     truth = []
-    obs.create_subscription(BallbotState, "ground_truth/state", truth.append,
-                            QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
-
-    def sim_time():
-        return truth[-1].header.stamp.sec + truth[-1].header.stamp.nanosec * 1e-9 if truth else 0.0
+    obs.create_subscription(BallbotState, "ground_truth/state", truth.append, RELIABLE)
+    est = obs.create_subscription(BallbotState, "ballbot_state", lambda m: None, RELIABLE)
+    ros.add(obs)
+    _start_graph(graph, ros, est, {"initial.pitch": 0.02, "seed": 3})
 
     def check():
         graph.check_alive()
-        return sim_time() >= 4.0
+        return bool(truth) and _t(truth[-1]) >= 4.0
 
     ros.wait_for(check, 150.0, "4 simulated seconds")
-    late = [m for m in truth if m.header.stamp.sec >= 3]
+    late = sorted((m for m in truth if 3.0 <= _t(m) <= 4.0), key=_ns)   # (it runs on)
     assert late, "no samples after 3 s"
     assert all(m.mode != "fallen" for m in truth)
-    # started leaning 1.1 deg: upright and in place after the transient
-    assert max(math.degrees(math.hypot(m.roll, m.pitch)) for m in late) < 0.2
-    # the recovery from the initial lean carries the ball out and back: by 3 s it is
-    # within 8 cm and at 4 s within 5 cm of where it started (station keeping)
-    assert max(math.hypot(m.x, m.y) for m in late) < 0.08
-    assert math.hypot(late[-1].x, late[-1].y) < 0.05
+    # started leaning 1.1 deg: upright and in place after the transient. This lockstep
+    # run repeats exactly (test below): 0.0504 deg and 0.800 cm from 3 s on, 0.522 cm at
+    # 4 s. (The earlier 8 cm bound allowed for starts that depended on timing: tick-0
+    # re-sends stepping the controllers again, the outer loop's first commands missed --
+    # 4.1 cm measured in such a run.)
+    lean = max(math.degrees(math.hypot(m.roll, m.pitch)) for m in late)
+    far = max(math.hypot(m.x, m.y) for m in late)
+    last = math.hypot(late[-1].x, late[-1].y)
+    print(f"\nafter 3 s: lean {lean:.4f} deg, {far * 100:.3f} cm; at 4 s {last * 100:.3f} cm")
+    assert lean < 0.2, f"lean {lean:.4f} deg after 3 s"
+    assert far < 0.02, f"{far * 100:.3f} cm from the start after 3 s"
+    assert last < 0.015, f"{last * 100:.3f} cm from the start at 4 s"
+
+
+# ---------------------------------------------------------------------- determinism
+FIELDS = ("x", "y", "vx", "vy", "roll", "pitch", "roll_rate", "pitch_rate", "yaw", "yaw_rate",
+          "theta_x", "theta_y", "theta_x_rate", "theta_y_rate")
+
+
+def _values(m) -> tuple:
+    return tuple(float(getattr(m, f)) for f in FIELDS) + (m.mode,)
+
+
+def _lockstep_run(ros, log_dir, seconds: float):
+    """One run of the graph (processes, lockstep, seed 3): {stamp: values} of the ground
+    truth and of the estimate up to ``seconds``."""
+    from ballbot_bringup.testing import GraphHarness
+
+    node = _observer(ros, f"observer_{log_dir.name}")
+    truth, est = {}, {}
+    node.create_subscription(BallbotState, "ground_truth/state",
+                             lambda m: truth.setdefault(_ns(m), _values(m)), RELIABLE)
+    est_sub = node.create_subscription(BallbotState, "ballbot_state",
+                                       lambda m: est.setdefault(_ns(m), _values(m)), RELIABLE)
+    ros.add(node)
+    graph = GraphHarness(log_dir)
+    try:
+        # paced at real time (it changes no result): the observer's ground-truth
+        # subscription has time to be discovered long before the last 0.5 s compared
+        _start_graph(graph, ros, est_sub, {"initial.pitch": 0.02, "seed": 3, "lockstep_pace": 1.0})
+        ros.wait_for(lambda: graph.check_alive() or (est and max(est) >= seconds * 1e9), 150.0,
+                     f"{seconds} simulated seconds")
+    finally:
+        graph.stop()
+    return ({k: v for k, v in truth.items() if k <= seconds * 1e9},
+            {k: v for k, v in est.items() if k <= seconds * 1e9})
+
+
+def test_two_lockstep_runs_with_the_same_seed_are_identical(ros, tmp_path):
+    """Same seed, lockstep, processes started in whatever order the OS schedules them:
+    the ground truth (every float of the simulated robot) and the estimate are bitwise
+    the same in both runs, tick by tick, through the tick-0 re-sends and the start."""
+    seconds = 3.0
+    ticks = int(round(seconds * 200)) + 1
+    a_truth, a_est = _lockstep_run(ros, tmp_path / "a", seconds)
+    b_truth, b_est = _lockstep_run(ros, tmp_path / "b", seconds)
+    compared = {}
+    for name, a, b in (("ground truth", a_truth, b_truth), ("estimate", a_est, b_est)):
+        common = sorted(set(a) & set(b))
+        differ = [k for k in common if a[k] != b[k]]
+        assert not differ, (f"{name}: {len(differ)} of {len(common)} ticks differ, the first "
+                            f"at t = {differ[0] * 1e-9:.3f} s: {a[differ[0]]} != {b[differ[0]]}")
+        compared[name] = common
+    print(f"\nidentical: {len(compared['ground truth'])} ticks of ground truth and "
+          f"{len(compared['estimate'])} of the estimate (of {ticks})")
+    # the observer is not part of lockstep: it may lose a message under load. A
+    # difference at any tick carries over to every later one (integrators, the plant)
+    assert len(compared["estimate"]) > 0.9 * ticks
+    assert sum(k >= (seconds - 0.5) * 1e9 for k in compared["ground truth"]) > 50
+
+
+# ---------------------------------------------------------------------- hw_sim/reset
+def test_reset_re_anchors_odom_at_the_first_tick_after_it(graph, ros):
+    """hw_sim/reset while moving in velocity mode: the estimate of the first tick after
+    the reset is exactly at the odom origin, and from there it tracks the ground truth
+    relative to the new start (odom = the drive unit's frame at the reset yaw) as well
+    as it tracked the start before: the rate filters restarted too."""
+    from ballbot_msgs.srv import ResetSimulation, SetMode
+    from geometry_msgs.msg import Twist
+    from sensor_msgs.msg import TimeReference
+
+    obs = _observer(ros, "observer")
+    truth, est, markers = {}, {}, []
+    obs.create_subscription(BallbotState, "ground_truth/state",
+                            lambda m: truth.setdefault(_ns(m), m), RELIABLE)
+    est_sub = obs.create_subscription(BallbotState, "ballbot_state",
+                                      lambda m: est.setdefault(_ns(m), m), RELIABLE)
+    obs.create_subscription(TimeReference, "hw_sim/reset_marker", markers.append, RELIABLE)
+    mode_cli = obs.create_client(SetMode, "set_mode")
+    reset_cli = obs.create_client(ResetSimulation, "hw_sim/reset")
+    vel = obs.create_publisher(Twist, "cmd_vel", 10)
+    ros.add(obs)
+    _start_graph(graph, ros, est_sub, {"lockstep_pace": 1.0, "seed": 5})
+    now = lambda: max(truth) * 1e-9 if truth else 0.0
+
+    def until(t):
+        def check():
+            graph.check_alive()
+            return now() >= t
+        ros.wait_for(check, 120.0, f"simulated time {t} s")
+
+    def call(cli, request):
+        assert cli.wait_for_service(timeout_sec=20)
+        fut = cli.call_async(request)
+        ros.wait_for(fut.done, 20, f"{cli.srv_name} answer")
+        return fut.result()
+
+    stop = threading.Event()
+
+    def drive():                     # cmd_vel at 20 Hz wall (its timeout is 0.5 s sim)
+        cmd = Twist()
+        cmd.linear.x, cmd.linear.y = 0.3, 0.1
+        while not stop.is_set():
+            vel.publish(cmd)
+            time.sleep(0.05)
+
+    driver = threading.Thread(target=drive, daemon=True)
+    # DDS discovery on a loaded machine can take seconds: start once the observer sees both
+    ros.wait_for(lambda: graph.check_alive() or (truth and est), 120.0, "truth and estimate")
+    start = now()
+    assert call(mode_cli, SetMode.Request(mode="velocity")).success
+    driver.start()
+    try:
+        until(start + 2.5)
+        pose = dict(x=1.0, y=-0.5, yaw=0.6, roll=0.0, pitch=0.01)
+        t_call = now()
+        r = call(reset_cli, ResetSimulation.Request(legs_down=False, **pose))
+        assert r.success, r.message
+        t_reset = now()
+        until(t_reset + 2.0)
+    finally:
+        stop.set()
+        driver.join(timeout=2)
+    # the first tick after the reset, as hw_sim names it, is where the estimator restarted
+    first = max(_ns_time(m.time_ref) for m in markers)
+    P = 5_000_000
+    assert t_call < first * 1e-9 < t_reset + 0.5     # (the observer lags a little)
+    assert f"odom re-anchored at t = {first * 1e-9:.3f} s" in graph.output("state_estimator")
+    # the observer is not part of lockstep: it may (rarely) miss a message
+    k1 = first if first in truth and first in est else first + P
+    assert k1 in truth and k1 in est, "the observer missed the ticks after the reset"
+    t0 = truth[k1]
+    assert math.hypot(t0.x - pose["x"], t0.y - pose["y"]) < 0.01       # teleported there
+    before = est[max(k for k in est if k < first)]
+    after = est[k1]
+    assert math.hypot(before.x, before.y) > 0.1, before                 # it had moved
+    assert math.hypot(before.vx, before.vy) > 0.2, before               # and was moving
+    if k1 == first:
+        assert (after.x, after.y) == (0.0, 0.0)                         # re-anchored here
+    assert all(m.mode not in ("fallen", "watchdog") for m in est.values())
+
+    def errors(start, end, origin, yaw0):
+        """Max position, velocity, yaw errors of the estimate against the truth relative
+        to ``origin`` (map frame) in the drive frame at heading yaw0, ticks [start, end)."""
+        c, s = math.cos(yaw0), math.sin(yaw0)
+        pos = vel_e = yaw_e = 0.0
+        n = 0
+        for k in sorted(set(truth) & set(est)):
+            if not start <= k < end:
+                continue
+            g, e = truth[k], est[k]
+            dx, dy = g.x - origin[0], g.y - origin[1]
+            px, py = c * dx + s * dy, -s * dx + c * dy
+            vx, vy = c * g.vx + s * g.vy, -s * g.vx + c * g.vy
+            pos = max(pos, math.hypot(e.x - px, e.y - py))
+            vel_e = max(vel_e, math.hypot(e.vx - vx, e.vy - vy))
+            yaw_e = max(yaw_e, abs(e.yaw - (g.yaw - yaw0)))
+            n += 1
+        return pos, vel_e, yaw_e, n
+
+    # before: odom anchored at the start (tick 0, the drive unit at (0, 0), heading 0);
+    # after: at the truth of the first tick after the reset, heading the reset yaw
+    pre = errors(0, first, (0.0, 0.0), 0.0)
+    origin = (truth[first].x, truth[first].y) if first in truth else (pose["x"], pose["y"])
+    post = errors(first, first + 2_000_000_000, origin, pose["yaw"])
+    assert pre[3] > 100 and post[3] > 100
+    # as good as before the reset (the encoder/IMU noise), with a little slack
+    assert post[0] < max(1.5 * pre[0], 0.001), (pre, post)
+    assert post[2] < max(1.5 * pre[2], 0.002), (pre, post)
+    # the velocity filter restarted: right at the first tick the estimate is the new
+    # (near zero) speed, not the old one decaying (tau 0.03 s: 0.85 of it one tick on;
+    # measured 0.23 m/s off without the marker). The encoders' one-period difference
+    # under the post-teleport kick (~15 m/s^2) and a count of quantization: a few cm/s
+    g = t0
+    c, sn = math.cos(pose["yaw"]), math.sin(pose["yaw"])
+    v_err = math.hypot(after.vx - (c * g.vx + sn * g.vy), after.vy - (-sn * g.vx + c * g.vy))
+    assert v_err < 0.06, (v_err, after, g)
+    # the recovery from the teleport is violent (the controllers keep their old targets):
+    # the filter's lag follows it, then the velocity error is back to its earlier size
+    settled = errors(first + 30 * P, first + 2_000_000_000, origin, pose["yaw"])
+    assert settled[1] < max(1.5 * pre[1], 0.03), (pre, settled)
+    print(f"\nreset at {first * 1e-9:.3f} s; max |error| (position m, velocity m/s, yaw rad, "
+          f"ticks) before: {_fmt(pre)}; after: {_fmt(post)}; velocity at the first tick "
+          f"{v_err:.4f} m/s (speed before {math.hypot(before.vx, before.vy):.3f}); "
+          f"velocity from 0.15 s after: {settled[1]:.4f}")
+
+
+def _fmt(errs):
+    return "(" + ", ".join(f"{v:.3g}" for v in errs) + ")"
+
+
+def _ns_time(t) -> int:
+    return t.sec * 1_000_000_000 + t.nanosec

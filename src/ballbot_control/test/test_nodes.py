@@ -2,6 +2,7 @@
 import math
 
 import pytest
+from rclpy.parameter import Parameter
 from ballbot_msgs.msg import BallbotState, BallMotorCommand, BodyAngleCommand, LegCommand
 from ballbot_msgs.srv import SetMode
 from sensor_msgs.msg import Imu, JointState
@@ -12,6 +13,9 @@ from ballbot_control.nodes.common import CONTROL_QOS, LATCHED_QOS, ns_to_stamp
 from ballbot_control.nodes.leg_controller import LegControllerNode
 from ballbot_control.nodes.outer_loop import OuterLoopNode
 from ballbot_control.nodes.state_estimator import StateEstimatorNode
+
+#: no companion publishers in these tests: the first tick need not wait for them long
+QUICK_START = {"parameter_overrides": [Parameter("start_timeout", value=0.2)]}
 
 
 def _collector(node, msg_type, topic, qos=CONTROL_QOS):
@@ -30,7 +34,7 @@ def _state(k_ns, mode="balance", **fields):
 
 
 def test_balance_controller_answers_with_the_stamp_and_the_right_sign(ros):
-    ros.add(BalanceControllerNode(context=ros.context))
+    ros.add(BalanceControllerNode(context=ros.context, **QUICK_START))
     helper = ros.node("helper")
     got = _collector(helper, BallMotorCommand, "ball_motor_cmd")
     pub = helper.create_publisher(BallbotState, "ballbot_state", CONTROL_QOS)
@@ -74,7 +78,7 @@ def test_balance_controller_pairs_the_outer_command(ros):
 
 
 def test_estimator_stamps_and_goes_watchdog_without_imu(ros):
-    ros.add(StateEstimatorNode(context=ros.context, parameter_overrides=[]))
+    ros.add(StateEstimatorNode(context=ros.context, **QUICK_START))
     helper = ros.node("helper")
     got = _collector(helper, BallbotState, "ballbot_state")
     js_pub = helper.create_publisher(JointState, "joint_states", CONTROL_QOS)
@@ -156,3 +160,73 @@ def test_set_mode_refusals_and_accepts(ros):
     ros.wait_for(lambda: len(legs) >= 3, 10)
     r = call("balance")
     assert not r.success and "fallen" in r.message
+
+
+def _count_calls(obj, name):
+    calls = []
+    inner = getattr(obj, name)
+
+    def counted(*args, **kwargs):
+        calls.append(args)
+        return inner(*args, **kwargs)
+    setattr(obj, name, counted)
+    return calls
+
+
+def _node_case(which):
+    from ballbot_msgs.msg import ArmCommand, YawCommand
+    from ballbot_control.nodes.arm_controller import ArmControllerNode
+    from ballbot_control.nodes.yaw_controller import YawControllerNode
+    return {
+        "balance_controller": (BalanceControllerNode, BallMotorCommand, "ball_motor_cmd", "ctrl", "step"),
+        "outer_loop": (OuterLoopNode, BodyAngleCommand, "body_angle_cmd", "loop", "step"),
+        "yaw_controller": (YawControllerNode, YawCommand, "yaw_cmd", "ctrl", "step"),
+        "leg_controller": (LegControllerNode, LegCommand, "leg_cmd", "ctrl", "step"),
+        "arm_controller": (ArmControllerNode, ArmCommand, "arm_cmd", "ctrl", "step"),
+    }[which]
+
+
+@pytest.mark.parametrize("which", ["balance_controller", "outer_loop", "yaw_controller",
+                                   "leg_controller", "arm_controller"])
+def test_a_repeated_state_is_answered_from_the_cache_without_a_step(ros, which):
+    """hw_sim re-sends tick 0 until every controller answered: each copy gets the same
+    answer, and the controller (integrators, filters, transitions) steps once per tick."""
+    cls, out_type, topic, owner, method = _node_case(which)
+    node = ros.add(cls(context=ros.context, **(QUICK_START if which == "balance_controller" else {})))
+    steps = _count_calls(getattr(node, owner), method)
+    helper = ros.node("helper")
+    got = _collector(helper, out_type, topic)
+    pub = helper.create_publisher(BallbotState, "ballbot_state", CONTROL_QOS)
+    ros.wait_for(lambda: pub.get_subscription_count() > 0, 10)
+    period = 5_000_000
+    t0 = 1_000_000_000            # (the balance controller's wall-clock watchdog stamps others)
+    tick = lambda k: [m for m in got if m.header.stamp.sec == 1 and m.header.stamp.nanosec == k]
+    for copy in range(3):
+        pub.publish(_state(t0, pitch=0.01, roll_rate=0.1, x=0.01))
+        ros.wait_for(lambda: len(tick(0)) > copy, 10, f"answer to copy {copy}")
+    assert len(steps) == 1
+    first = tick(0)
+    assert first[0] == first[1] == first[2]
+    pub.publish(_state(t0 + period, pitch=0.012, roll_rate=0.1, x=0.01))
+    ros.wait_for(lambda: tick(period), 10, "answer to the next tick")
+    assert len(steps) == 2
+
+
+def test_estimator_answers_repeated_joint_states_from_the_cache(ros):
+    node = ros.add(StateEstimatorNode(context=ros.context, **QUICK_START))
+    updates = _count_calls(node.est, "update")
+    helper = ros.node("helper")
+    got = _collector(helper, BallbotState, "ballbot_state")
+    js_pub = helper.create_publisher(JointState, "joint_states", CONTROL_QOS)
+    imu_pub = helper.create_publisher(Imu, "imu/data", CONTROL_QOS)
+    ros.wait_for(lambda: js_pub.get_subscription_count() > 0 and imu_pub.get_subscription_count() > 0, 10)
+    imu = Imu()
+    imu.orientation.w = 1.0
+    imu_pub.publish(imu)
+    js = JointState()
+    js.name = ["ball_x", "ball_y", "yaw"]
+    js.position = [0.1, 0.0, 0.0]
+    for copy in range(3):
+        js_pub.publish(js)
+        ros.wait_for(lambda: len(got) > copy, 10, f"state for copy {copy}")
+    assert len(updates) == 1 and got[0] == got[1] == got[2]

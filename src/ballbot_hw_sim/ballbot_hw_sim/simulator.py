@@ -36,7 +36,7 @@ import numpy as np
 from ballbot_dynamics import drive, load_model
 from ballbot_dynamics.fastcall import FastFunction
 from ballbot_dynamics.kinematics import body_angular_velocity, body_rotation
-from ballbot_dynamics.node_params import node_defaults
+from ballbot_common.node_params import node_defaults
 
 from . import legs as legs_mod
 from .laser import Laser, LaserConfig

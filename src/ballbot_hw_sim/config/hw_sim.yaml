@@ -10,9 +10,12 @@ hw_sim:
     seed: 0                      # noise seed; same seed + lockstep = same result
     physics_rate: 1000           # Hz, fixed-step RK4 rate
     control_rate: 200            # Hz, sensor publication and command period
+    clock_rate: 100.0            # Hz (simulated), clock publication; 0 = every control period. Our nodes
+                                 # time-stamp by message, so the clock only drives timers and diagnostics
     real_time_factor: 1.0        # real-time mode: simulated seconds per wall second
     lockstep: false              # advance a control period only when its commands arrived
     lockstep_topics: [ball_motor_cmd, yaw_cmd, leg_cmd, arm_cmd]
+    lockstep_lag_topics: [yaw_cmd, leg_cmd]  # applied one period late in lockstep: off the balance loop's critical path
     lockstep_timeout: 2.0        # wall s to wait for a tick's commands, then go on (a compile or a busy CPU can stall a controller for a while)
     lockstep_start_timeout: 5.0  # wall s to wait at tick 0 for publishers of all lockstep topics
     lockstep_pace: 0.0           # lockstep: 0 = as fast as the graph answers; x > 0 = at most x times real time

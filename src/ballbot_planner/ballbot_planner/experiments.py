@@ -188,7 +188,7 @@ def closed_loop(plan, duration: float, settle: float = 0.5, rate: float = 200.0,
     from ballbot_control.estimator import StateEstimator
     from ballbot_control.outer_loop import OuterLimits, OuterLoop, Reference
     from ballbot_dynamics import drive, load_params
-    from ballbot_dynamics.node_params import node_defaults
+    from ballbot_common.node_params import node_defaults
     from ballbot_hw_sim.simulator import Simulator, default_config
 
     dt = 1.0 / rate

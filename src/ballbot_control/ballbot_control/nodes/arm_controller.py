@@ -1,6 +1,7 @@
 """arm_controller: computed torque (arms model) + PID per joint, tracking ``arm_trajectory``.
 
-Computes on ``ballbot_state`` of tick k and stamps ``arm_cmd`` k. Holds the arm
+Computes on ``ballbot_state`` of tick k and stamps ``arm_cmd`` k (a repeated
+``ballbot_state`` of the last tick re-publishes that command without a step). Holds the arm
 positions of its first state until a ``trajectory_msgs/JointTrajectory`` arrives
 (header stamp zero: start on receipt; else at that time); holds the last point after
 the end. Not balancing (rest, fallen, watchdog): the arms hold where they are.
@@ -18,6 +19,7 @@ from ballbot_dynamics import load_model
 
 from ..arms import ARM_JOINTS, ArmController, ArmGains, JointTrajectorySampler
 from ..loopstats import LoopStats
+from ..sync import OutputCache
 from .common import (count_publications, node_options, CONTROL_QOS, Diagnostics, declare, non_negative,
                      positive, run, stamp_ns)
 
@@ -55,6 +57,7 @@ class ArmControllerNode(Node):
         self.hold: np.ndarray | None = None
         self.last_err = np.zeros(4)
         self.last_t = -1.0
+        self.cache = OutputCache()
         self.pub = self.create_publisher(ArmCommand, "arm_cmd", CONTROL_QOS)
         self.create_subscription(BallbotState, "ballbot_state", self._on_state, CONTROL_QOS)
         self.create_subscription(JointTrajectory, "arm_trajectory", self._on_traj, 10)
@@ -75,6 +78,11 @@ class ArmControllerNode(Node):
         return q, qd
 
     def _on_state(self, st: BallbotState):
+        cached = self.cache.repeat(stamp_ns(st.header.stamp))
+        if cached is not None:        # the last tick again (hw_sim's tick-0 re-sends):
+            for msg in cached:        # same answer, the controller does not step again
+                self.pub.publish(msg)
+            return
         t0 = time.perf_counter()
         k = stamp_ns(st.header.stamp)
         t = k * 1e-9
@@ -114,6 +122,7 @@ class ArmControllerNode(Node):
         m.joint_names = list(ARM_JOINTS)
         m.effort = [float(v) for v in tau]
         self.pub.publish(m)
+        self.cache.store(k, m)
         self.stats.tick(k, time.perf_counter() - t0)
 
 

@@ -1,7 +1,10 @@
 """balance_controller: desired body angles -> the four roller currents on ``ball_motor_cmd``.
 
 Computes tick k when ``ballbot_state`` of stamp k and, while an outer loop publishes,
-``body_angle_cmd`` of stamp k-1 (``outer_loop_lag``; else k) are in; stamps the command k. Outputs zero currents (and
+``body_angle_cmd`` of stamp k-1 (``outer_loop_lag``; else k) are in, paired by exact
+stamp (sync.py: at tick 0 with the lag there is none, whatever arrived); stamps the
+command k. A repeated ``ballbot_state`` of the last tick re-publishes its command
+without stepping the controller. Outputs zero currents (and
 resets its integrators) unless the mode is a balancing mode. Safe states, reported on
 ``diagnostics``: mode watchdog/fallen (stale IMU, hw_sim watchdog) -> zero currents;
 no ``ballbot_state`` for ``stale_periods`` -> zero currents; stale ``body_angle_cmd`` ->
@@ -20,7 +23,7 @@ from .. import lqr
 from ..balance import AngleCommand, BalanceController, BodyState
 from ..loopstats import LoopStats
 from ..pid import clamp
-from ..sync import TickSync
+from ..sync import OutputCache, TickSync
 from .common import (count_publications, node_options, BALANCING_MODES, CONTROL_QOS, Diagnostics, declare, non_negative,
                      ns_to_stamp, positive, publisher_count_cache, run, stamp_ns, steady_timer)
 
@@ -38,6 +41,8 @@ DESCRIPTIONS = {
     "max_lean_command": "rad, safety clamp of the incoming desired roll/pitch",
     "stale_periods": "control periods without ballbot_state (or body_angle_cmd) before the safe state",
     "sync_timeout": "wall s to wait for the body_angle_cmd of a tick before using the last one",
+    "start_timeout": "wall s the first tick waits for body_angle_cmd, even before its publisher is "
+                     "discovered (the graph then starts the same way whatever the discovery order)",
     "outer_loop_lag": "true: tick k uses body_angle_cmd of tick k-1 (outer loop off the critical path); false: of tick k",
     "diagnostics_period": "wall s between diagnostics messages",
 }
@@ -52,7 +57,8 @@ class BalanceControllerNode(Node):
             "friction_viscous": non_negative, "friction_coulomb": non_negative,
             "friction_smoothing": positive, "friction_torque_smoothing": positive,
             "max_lean_command": positive,
-            "stale_periods": positive, "sync_timeout": positive, "diagnostics_period": positive})
+            "stale_periods": positive, "sync_timeout": positive, "start_timeout": positive,
+            "diagnostics_period": positive})
         self.p = p
         self.period = 1.0 / p["control_rate"]
         self.period_ns = int(round(self.period * 1e9))
@@ -88,8 +94,12 @@ class BalanceControllerNode(Node):
         self.pub = self.create_publisher(BallMotorCommand, "ball_motor_cmd", CONTROL_QOS)
         # the outer loop's command of the previous tick: it runs in parallel with this node
         # (one period of delay in the slow outer loop, verified in lqr.verify_cascade)
+        self.cache = OutputCache()
+        # waited for while discovery sees the outer loop or its commands keep coming
         self.sync = TickSync(["cmd"], p["sync_timeout"], self._on_tick,
-                             lag_ns={"cmd": self.period_ns if self.outer_lag else 0})
+                             lag_ns={"cmd": self.period_ns if self.outer_lag else 0},
+                             on_repeat=self._on_repeat, start_timeout=p["start_timeout"],
+                             recent_ns=int(p["stale_periods"] * self.period_ns))
         self.create_subscription(BallbotState, "ballbot_state", self._on_state, CONTROL_QOS)
         self.sub_cmd = self.create_subscription(BodyAngleCommand, "body_angle_cmd", self._on_cmd,
                                                 CONTROL_QOS)
@@ -113,12 +123,18 @@ class BalanceControllerNode(Node):
     def _poll(self):
         self.sync.poll(time.monotonic())
 
-    def _publish(self, stamp: int, currents) -> None:
+    def _publish(self, stamp: int, currents) -> BallMotorCommand:
         m = BallMotorCommand()
         m.header.stamp = ns_to_stamp(stamp)
         m.header.frame_id = "drive_unit"
         m.currents = [float(c) for c in currents]
         self.pub.publish(m)
+        return m
+
+    def _on_repeat(self, k):
+        """ballbot_state of the last tick again (hw_sim's tick-0 re-sends): same answer."""
+        for msg in self.cache.repeat(k) or ():
+            self.pub.publish(msg)
 
     def _watchdog(self):
         """No ballbot_state for stale_periods of (simulated) time: zero currents."""
@@ -143,7 +159,9 @@ class BalanceControllerNode(Node):
         cmd = AngleCommand()
         stale_cmd = cmd_msg is None or (k - stamp_ns(cmd_msg.header.stamp)) > \
             (self.p["stale_periods"] + int(self.outer_lag)) * self.period_ns
-        if self.has_outer() and stale_cmd:
+        # none due yet (the tick before the outer loop's first command): not a fault
+        none_due = cmd_msg is None and "cmd" not in tick.stale
+        if self.has_outer() and stale_cmd and not none_due:
             self.stats.set_fault("body_angle_cmd", "outer loop silent: balancing upright")
         else:
             self.stats.set_fault("body_angle_cmd", None)
@@ -166,7 +184,7 @@ class BalanceControllerNode(Node):
                 self.stats.set_fault("mode", None)
             self.ctrl.reset()
             currents = [0.0] * 4
-        self._publish(k, currents)
+        self.cache.store(k, self._publish(k, currents))
         self.stats.tick(k, time.perf_counter() - t0)
 
 

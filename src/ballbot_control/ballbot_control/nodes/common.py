@@ -4,14 +4,14 @@ from __future__ import annotations
 import math
 import time
 
-import rclpy
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.clock import Clock, ClockType
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy)
 
-from ballbot_dynamics.node_params import declare_from_config
-from ballbot_dynamics.publication_counter import count_publications, print_publication_counts  # noqa: F401
+from ballbot_common.node_params import declare_from_config
+from ballbot_common.node_main import run  # noqa: F401  (the nodes' main())
+from ballbot_common.publication_counter import count_publications  # noqa: F401
 
 from ..loopstats import LoopStats
 
@@ -116,41 +116,3 @@ def publisher_count_cache(node, topic: str, every: float = 1.0):
         return state["value"]
 
     return has_publishers
-
-
-def make_executor():
-    """SingleThreadedExecutor; BALLBOT_EXECUTOR=events tries rclpy's experimental
-    EventsExecutor (lower overhead, but in this rclpy it did not deliver our callbacks)."""
-    import os
-    if os.environ.get("BALLBOT_EXECUTOR", "single") == "events":
-        try:
-            from rclpy.experimental import EventsExecutor
-            return EventsExecutor()
-        except ImportError:
-            pass
-    from rclpy.executors import SingleThreadedExecutor
-    return SingleThreadedExecutor()
-
-
-def run(node_factory, args=None) -> None:
-    """Standard main(): init, spin, clean shutdown on Ctrl-C/SIGTERM; then the node's
-    ``ballbot-publication-counts`` line (ballbot_dynamics.publication_counter)."""
-    rclpy.init(args=args)          # installs the SIGINT/SIGTERM shutdown handlers
-    node = None
-    try:
-        node = node_factory()
-        executor = make_executor()
-        executor.add_node(node)
-        executor.spin()
-    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
-        pass
-    except RuntimeError:
-        # SIGINT shuts the context down under the executor; rclpy can then fail to
-        # take a message that was in flight. That is a clean stop, not an error.
-        if rclpy.ok():
-            raise
-    finally:
-        if node is not None:
-            print_publication_counts(node)   # the executor has stopped: final counts
-            node.destroy_node()
-        rclpy.try_shutdown()

@@ -6,10 +6,8 @@ executables remain the reference graph.
 """
 from __future__ import annotations
 
-import rclpy
-
 from .balance_controller import BalanceControllerNode
-from .common import make_executor, print_publication_counts
+from .common import run
 from .leg_controller import LegControllerNode
 from .outer_loop import OuterLoopNode
 from .state_estimator import StateEstimatorNode
@@ -20,21 +18,7 @@ NODES = (StateEstimatorNode, BalanceControllerNode, OuterLoopNode, YawController
 
 
 def main(args=None):
-    rclpy.init(args=args)
-    nodes = []
-    try:
-        nodes = [cls() for cls in NODES]
-        executor = make_executor()
-        for n in nodes:
-            executor.add_node(n)
-        executor.spin()
-    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
-        pass
-    finally:
-        for n in nodes:
-            print_publication_counts(n)
-            n.destroy_node()
-        rclpy.try_shutdown()
+    run(NODES, args)
 
 
 if __name__ == "__main__":

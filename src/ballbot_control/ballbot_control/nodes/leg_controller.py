@@ -1,7 +1,8 @@
 """leg_controller: legs, the rest/balance transitions (Fig. 3.20) and the ``set_mode`` service.
 
 Computes on ``ballbot_state`` of tick k: publishes ``mode`` (transient-local, on change)
-and then ``leg_cmd`` stamped k (every tick). ``set_mode`` requests are checked against
+and then ``leg_cmd`` stamped k (every tick); a repeated ``ballbot_state`` of the last
+tick re-publishes that ``leg_cmd`` without stepping the transitions. ``set_mode`` requests are checked against
 the current state and refused with the reason when unsafe (see legs.py). The leg
 geometry (K_leg, c_leg of the legs-adjust relation) is the robot's, read from
 ballbot_hw_sim's hardware description (``legs.*`` of its hw_sim.yaml) through
@@ -22,6 +23,7 @@ from ballbot_dynamics import load_params
 
 from ..legs import LegController, LegInputs, LegParams
 from ..loopstats import LoopStats
+from ..sync import OutputCache
 from .common import (count_publications, node_options, CONTROL_QOS, LATCHED_QOS, Diagnostics, declare, non_negative, positive,
                      run, stamp_ns)
 
@@ -63,7 +65,7 @@ DESCRIPTIONS = {
 
 def leg_geometry_linearization(model: str):
     """(K_leg, c_leg, max_length) from ballbot_hw_sim's leg geometry and the ball radius."""
-    from ballbot_dynamics.node_params import node_defaults
+    from ballbot_common.node_params import node_defaults
     from ballbot_hw_sim.legs import LegGeometry, leg_linearization
     hw = node_defaults("ballbot_hw_sim", "hw_sim")
     geom = LegGeometry(tuple(hw["legs.azimuths"]), hw["legs.attach_radius"],
@@ -97,6 +99,7 @@ class LegControllerNode(Node):
         self.published_mode: str | None = None
         self.pub_mode = self.create_publisher(String, "mode", LATCHED_QOS)
         self.pub = self.create_publisher(LegCommand, "leg_cmd", CONTROL_QOS)
+        self.cache = OutputCache()
         self.create_subscription(BallbotState, "ballbot_state", self._on_state, CONTROL_QOS)
         self.create_subscription(String, "hw_sim/status", self._on_status, LATCHED_QOS)
         self.srv = self.create_service(SetMode, "set_mode", self._on_set_mode)
@@ -136,6 +139,11 @@ class LegControllerNode(Node):
             self.published_mode = mode
 
     def _on_state(self, st: BallbotState):
+        cached = self.cache.repeat(stamp_ns(st.header.stamp))
+        if cached is not None:        # the last tick again (hw_sim's tick-0 re-sends):
+            for msg in cached:        # same answer, the controller does not step again
+                self.pub.publish(msg)
+            return
         t0 = time.perf_counter()
         inp = self._inputs(st)
         speeds = self.ctrl.step(inp)
@@ -147,6 +155,7 @@ class LegControllerNode(Node):
         m.header.stamp = st.header.stamp
         m.velocity = [float(v) for v in speeds]
         self.pub.publish(m)
+        self.cache.store(stamp_ns(st.header.stamp), m)
         self.stats.tick(stamp_ns(st.header.stamp), time.perf_counter() - t0)
 
 

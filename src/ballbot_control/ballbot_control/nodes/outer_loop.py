@@ -1,7 +1,8 @@
 """outer_loop: station keeping, velocity control and trajectory tracking -> ``body_angle_cmd``.
 
 Computes on ``ballbot_state`` of tick k and stamps ``body_angle_cmd`` k (every tick;
-zero lean when not balancing, so the balance controller's pairing never waits).
+zero lean when not balancing, so the balance controller's pairing never waits); a
+repeated ``ballbot_state`` of the last tick re-publishes that command without a step.
 Mode -> law: standing_up / balance / sitting_down -> station keeping (with intent
 detection in balance and station_keep); station_keep -> station keeping; velocity ->
 ``cmd_vel`` (zero after ``cmd_vel_timeout``); navigate -> ``reference_trajectory``
@@ -25,6 +26,7 @@ from ..arms import ARM_JOINTS
 from ..intent import IntentDetector
 from ..loopstats import LoopStats
 from ..outer_loop import ArmCompensation, OuterLimits, OuterLoop, Reference
+from ..sync import OutputCache
 from .common import (count_publications, node_options, BALANCING_MODES, CONTROL_QOS, Diagnostics, declare, non_negative,
                      ns_to_stamp, positive, run, stamp_ns)
 
@@ -82,6 +84,7 @@ class OuterLoopNode(Node):
         self.pending_ref: ReferenceTrajectory | None = None
         self.last_t = 0.0
         self.last_events: list[str] = []
+        self.cache = OutputCache()
         self.pub = self.create_publisher(BodyAngleCommand, "body_angle_cmd", CONTROL_QOS)
         self.pub_arm = self.create_publisher(JointTrajectory, "arm_trajectory", 10)
         self.create_subscription(BallbotState, "ballbot_state", self._on_state, CONTROL_QOS)
@@ -128,6 +131,11 @@ class OuterLoopNode(Node):
         self.pub_arm.publish(jt)
 
     def _on_state(self, st: BallbotState):
+        cached = self.cache.repeat(stamp_ns(st.header.stamp))
+        if cached is not None:        # the last tick again (hw_sim's tick-0 re-sends):
+            for msg in cached:        # same answer, the controller does not step again
+                self.pub.publish(msg)
+            return
         t0 = time.perf_counter()
         k = stamp_ns(st.header.stamp)
         t = k * 1e-9
@@ -194,6 +202,7 @@ class OuterLoopNode(Node):
             m.roll_rate, m.pitch_rate = cmd.roll_rate, cmd.pitch_rate
             m.roll_accel, m.pitch_accel = cmd.roll_accel, cmd.pitch_accel
         self.pub.publish(m)
+        self.cache.store(k, m)
         self.stats.tick(k, time.perf_counter() - t0)
 
 

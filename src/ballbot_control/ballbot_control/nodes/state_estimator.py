@@ -1,7 +1,10 @@
 """state_estimator: IMU + encoders -> ``odom`` and ``ballbot_state`` (CONTRACT 2, 3).
 
 Computes tick k when ``joint_states`` and ``imu/data`` of stamp k (and ``hoof_contacts``
-when published) are in (lockstep pairing, see sync.py), and stamps its outputs k.
+and ``hw_sim/reset_marker`` when published) are in (lockstep pairing, see sync.py), and
+stamps its outputs k; a repeated ``joint_states`` of the last tick re-publishes that
+tick's outputs without updating the estimate. ``hw_sim/reset_marker`` names the first
+tick after a ``hw_sim/reset``: the estimate restarts (odom re-anchored) at that tick.
 The mode in ``ballbot_state`` is the leg controller's ``mode``, overridden by
 ``fallen``/``watchdog`` from ``hw_sim/status``, and by ``watchdog`` when the IMU has been
 stale for ``imu_timeout_periods`` periods (the controllers then go to their safe state).
@@ -14,14 +17,14 @@ import time
 from ballbot_msgs.msg import BallbotState, HoofContacts
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
-from sensor_msgs.msg import Imu, JointState
+from sensor_msgs.msg import Imu, JointState, TimeReference
 from std_msgs.msg import String
 
 from ballbot_dynamics import load_params
 
 from ..estimator import StateEstimator
 from ..loopstats import LoopStats
-from ..sync import TickSync
+from ..sync import OutputCache, TickSync
 from .common import (count_publications, node_options, CONTROL_QOS, LATCHED_QOS, Diagnostics, declare, non_negative, ns_to_stamp,
                      positive, publisher_count_cache, run, stamp_ns, steady_timer)
 
@@ -33,6 +36,8 @@ DESCRIPTIONS = {
     "yaw_rate_from_gyro": "true: yaw rate from the gyros; false: from the yaw encoder",
     "imu_timeout_periods": "control periods without a fresh IMU message before the state says watchdog",
     "sync_timeout": "wall s to wait for the IMU/hoof message of a tick before computing without it",
+    "start_timeout": "wall s the first tick waits for the IMU, hoof and reset-marker messages, even "
+                     "before their publishers are discovered (the same start whatever the order)",
     "diagnostics_period": "wall s between diagnostics messages",
 }
 
@@ -44,7 +49,7 @@ class StateEstimatorNode(Node):
         p = declare(self, DESCRIPTIONS, {
             "control_rate": positive, "velocity_filter_tau": non_negative,
             "rate_filter_tau": non_negative, "imu_timeout_periods": positive,
-            "sync_timeout": positive, "diagnostics_period": positive})
+            "sync_timeout": positive, "start_timeout": positive, "diagnostics_period": positive})
         self.p = p
         self.period = 1.0 / p["control_rate"]
         r = load_params(p["model"])["r"]
@@ -54,16 +59,22 @@ class StateEstimatorNode(Node):
         self.mode = ""
         self.hw_status = "ok"
         self.last_imu_ns: int | None = None
-        self.sync = TickSync(["imu", "hoofs"], p["sync_timeout"], self._on_tick)
+        self.cache = OutputCache()
+        self.sync = TickSync(["imu", "hoofs", "reset"], p["sync_timeout"], self._on_tick,
+                             on_repeat=self._on_repeat, start_timeout=p["start_timeout"],
+                             recent_ns=int(p["imu_timeout_periods"] * self.period * 1e9))
         self.pub_state = self.create_publisher(BallbotState, "ballbot_state", CONTROL_QOS)
         self.pub_odom = self.create_publisher(Odometry, "odom", CONTROL_QOS)
         self.sub_js = self.create_subscription(JointState, "joint_states", self._on_joints, CONTROL_QOS)
         self.sub_imu = self.create_subscription(Imu, "imu/data", self._on_imu, CONTROL_QOS)
         self.sub_hoof = self.create_subscription(HoofContacts, "hoof_contacts", self._on_hoofs, CONTROL_QOS)
+        self.sub_reset = self.create_subscription(TimeReference, "hw_sim/reset_marker",
+                                                  self._on_reset_marker, CONTROL_QOS)
         self.create_subscription(String, "mode", self._on_mode, LATCHED_QOS)
         self.create_subscription(String, "hw_sim/status", self._on_status, LATCHED_QOS)
         self.has_imu = publisher_count_cache(self, self.sub_imu.topic_name)
         self.has_hoofs = publisher_count_cache(self, self.sub_hoof.topic_name)
+        self.has_reset_marker = publisher_count_cache(self, self.sub_reset.topic_name)
         self.poll = steady_timer(self, max(p["sync_timeout"] / 2, 0.001), self._poll)
         self.diag = Diagnostics(self, self.stats, p["diagnostics_period"],
                                 lambda: {"mode": self._mode(), "hw_status": self.hw_status})
@@ -82,9 +93,13 @@ class StateEstimatorNode(Node):
     def _on_hoofs(self, msg):
         self.sync.companion("hoofs", stamp_ns(msg.header.stamp), msg)
 
+    def _on_reset_marker(self, msg):
+        self.sync.companion("reset", stamp_ns(msg.header.stamp), msg)
+
     def _on_joints(self, msg):
         self.sync.set_active("imu", True)   # the IMU is required: its absence is a fault
         self.sync.set_active("hoofs", self.has_hoofs())
+        self.sync.set_active("reset", self.has_reset_marker())
         self.sync.trigger(stamp_ns(msg.header.stamp), msg, time.monotonic())
 
     def _poll(self):
@@ -98,6 +113,11 @@ class StateEstimatorNode(Node):
         return self.mode
 
     # ---------------------------------------------------------------- the tick
+    def _on_repeat(self, k):
+        """joint_states of the last tick again (hw_sim's tick-0 re-sends): same answer."""
+        for pub, msg in zip((self.pub_state, self.pub_odom), self.cache.repeat(k) or ()):
+            pub.publish(msg)
+
     def _on_tick(self, tick):
         t0 = time.perf_counter()
         k = tick.stamp_ns
@@ -128,7 +148,12 @@ class StateEstimatorNode(Node):
         else:
             quat, gyro = (0.0, 0.0, 0.0, 1.0), (0.0, 0.0, 0.0)
         hoofs = tick.companions.get("hoofs")
-        s = self.est.update(k, quat, gyro, joints, list(hoofs.contact) if hoofs is not None else None)
+        marker = tick.companions.get("reset")
+        reset_ns = stamp_ns(marker.time_ref) if marker is not None else None
+        if self.est.reanchor_due(k, reset_ns):
+            self.get_logger().info(f"hw_sim/reset: odom re-anchored at t = {k * 1e-9:.3f} s")
+        s = self.est.update(k, quat, gyro, joints, list(hoofs.contact) if hoofs is not None else None,
+                            reset_ns=reset_ns)
         stamp = ns_to_stamp(k)
         mode = self._mode()
         m = BallbotState()
@@ -156,6 +181,7 @@ class StateEstimatorNode(Node):
         o.twist.twist.linear.y = -sn * s.vx + c * s.vy
         o.twist.twist.angular.z = s.yaw_rate
         self.pub_odom.publish(o)
+        self.cache.store(k, m, o)
         self.stats.tick(k, time.perf_counter() - t0)
 
 

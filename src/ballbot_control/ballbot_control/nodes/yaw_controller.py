@@ -1,7 +1,8 @@
 """yaw_controller: heading hold and heading commands -> ``yaw_cmd`` (thesis 3.5).
 
 Computes on ``ballbot_state`` of tick k and stamps ``yaw_cmd`` k (every tick, zero torque
-when not balancing). The desired heading is the last ``heading_cmd`` (rad, odom frame,
+when not balancing); a repeated ``ballbot_state`` of the last tick re-publishes that
+command without a step. The desired heading is the last ``heading_cmd`` (rad, odom frame,
 continuous: current + 2 pi is a full turn); without one, the heading held is the one
 the robot had when it started balancing, so the body does not yaw while it moves.
 """
@@ -17,6 +18,7 @@ from std_msgs.msg import Float64
 from ballbot_dynamics import load_params
 
 from ..loopstats import LoopStats
+from ..sync import OutputCache
 from ..yaw import YawController, YawGains
 from .common import (count_publications, node_options, BALANCING_MODES, CONTROL_QOS, Diagnostics, declare, non_negative,
                      positive, run, stamp_ns)
@@ -53,6 +55,7 @@ class YawControllerNode(Node):
         self.commanded: float | None = None
         self.active = False
         self.last_t = -math.inf
+        self.cache = OutputCache()
         self.pub = self.create_publisher(YawCommand, "yaw_cmd", CONTROL_QOS)
         self.create_subscription(BallbotState, "ballbot_state", self._on_state, CONTROL_QOS)
         self.create_subscription(Float64, "heading_cmd", self._on_heading, 10)
@@ -68,6 +71,11 @@ class YawControllerNode(Node):
             self.diag.warnings["heading_cmd"] = "non-finite heading ignored"
 
     def _on_state(self, st: BallbotState):
+        cached = self.cache.repeat(stamp_ns(st.header.stamp))
+        if cached is not None:        # the last tick again (hw_sim's tick-0 re-sends):
+            for msg in cached:        # same answer, the controller does not step again
+                self.pub.publish(msg)
+            return
         t0 = time.perf_counter()
         k = stamp_ns(st.header.stamp)
         if k * 1e-9 < self.last_t:              # simulator reset: forget the old heading
@@ -91,6 +99,7 @@ class YawControllerNode(Node):
         m.header.stamp = st.header.stamp
         m.torque = float(torque)
         self.pub.publish(m)
+        self.cache.store(k, m)
         self.stats.tick(k, time.perf_counter() - t0)
 
 

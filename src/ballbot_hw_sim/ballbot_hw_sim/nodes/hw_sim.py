@@ -3,7 +3,10 @@
 Publishes (relative names): ``clock``; per control period ``imu/data`` (frame
 ``imu_link``), ``joint_states``, ``hoof_contacts``, ``ground_truth/odom`` (frame ``map``,
 child ``base_link``: the ball centre with the body heading) and ``ground_truth/state``
-(ballbot_msgs/BallbotState, the true state, frame ``map``, for evaluation only);
+(ballbot_msgs/BallbotState, the true state, frame ``map``, for evaluation only) and
+``hw_sim/reset_marker`` (sensor_msgs/TimeReference: ``time_ref`` = the stamp of the first
+tick after the latest ``hw_sim/reset``, 0 before any; the state estimator re-anchors odom
+at that tick);
 ``scan`` at ``laser.rate`` (frame ``laser``); ``hw_sim/status`` (``ok`` | ``watchdog`` |
 ``fallen``, transient-local) on change; ``diagnostics`` every ``diagnostics_period``
 simulated seconds and at once on errors. Subscribes ``ball_motor_cmd``, ``yaw_cmd``,
@@ -37,11 +40,12 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock as ClockMsg
-from sensor_msgs.msg import Imu, JointState, LaserScan
+from sensor_msgs.msg import Imu, JointState, LaserScan, TimeReference
 from std_msgs.msg import String
 
-from ballbot_dynamics.node_params import declare_from_config
-from ballbot_dynamics.publication_counter import count_publications, print_publication_counts
+from ballbot_common.node_params import declare_from_config
+from ballbot_common.node_main import run
+from ballbot_common.publication_counter import count_publications
 
 from ..maps import MapError
 from ..obstacles import Obstacle
@@ -70,6 +74,11 @@ DESCRIPTIONS = {
     "lockstep_topics": "command topics waited for in lockstep (those that have a publisher)",
     "lockstep_timeout": "wall s to wait for a tick's commands before going on with the last ones",
     "lockstep_start_timeout": "wall s to wait at tick 0 for publishers of all lockstep topics and their first answer",
+    "clock_rate": "Hz of simulated time at which clock is published (0 = every control period); "
+                  "use_sim_time nodes see time advance in these steps",
+    "lockstep_lag_topics": "lockstep: command topics applied one control period late (the command "
+                           "stamped k-1 at tick k), so their controllers run beside the "
+                           "balance loop instead of on its critical path",
     "lockstep_pace": "lockstep only: 0 = as fast as the graph answers; > 0 = also never faster than "
                      "this many simulated seconds per wall second (watchable, still deterministic)",
     "friction": "apply the model's ball friction (Coulomb D_c + viscous D_v, eq. 3.6)",
@@ -150,6 +159,8 @@ VALIDATORS = {
     "physics_rate": lambda v: True if v > 0 and 1_000_000_000 % v == 0 else "must be > 0 and divide 1e9",
     "control_rate": _pos, "real_time_factor": _pos, "lockstep_timeout": _pos,
     "lockstep_start_timeout": _nonneg,
+    "lockstep_lag_topics": lambda v: True if set(v) <= set(COMMAND_TOPICS) - {"ball_motor_cmd"} else f"only {sorted(set(COMMAND_TOPICS) - {'ball_motor_cmd'})}",
+    "clock_rate": _nonneg,
     "lockstep_pace": _nonneg,
     "lockstep_topics": lambda v: True if set(v) <= set(COMMAND_TOPICS) else f"only {COMMAND_TOPICS}",
     "seed": _nonneg, "coulomb_smoothing": _nonneg, "diagnostics_period": _pos,
@@ -198,6 +209,8 @@ class HwSimNode(Node):
         self.lockstep_topics = [t for t in p["lockstep_topics"]
                                 if t != "arm_cmd" or self.sim.has_arms]
 
+        # clock every clock_every control periods (clock_rate 0: every period)
+        self.clock_every = 1 if p["clock_rate"] <= 0 else max(1, int(round(p["control_rate"] / p["clock_rate"])))
         self.pub_clock = self.create_publisher(ClockMsg, "clock", QoSProfile(
             depth=10, reliability=ReliabilityPolicy.RELIABLE))
         self.pub_imu = self.create_publisher(Imu, "imu/data", SENSOR_QOS)
@@ -207,6 +220,10 @@ class HwSimNode(Node):
         self.pub_odom = self.create_publisher(Odometry, "ground_truth/odom", SENSOR_QOS)
         self.pub_truth = self.create_publisher(BallbotState, "ground_truth/state", SENSOR_QOS)
         self.pub_status = self.create_publisher(String, "hw_sim/status", LATCHED_QOS)
+        # every tick: the stamp of the first tick after the latest reset (0: none), so the
+        # estimator re-anchors at exactly that tick whatever order DDS delivers topics in
+        self.pub_reset_marker = self.create_publisher(TimeReference, "hw_sim/reset_marker", SENSOR_QOS)
+        self.reset_stamp_ns = 0
         self.pub_diag = self.create_publisher(DiagnosticArray, "diagnostics", 10)
         # The push being applied (map frame, at the body), for bags and plots.
         self.pub_push = self.create_publisher(WrenchStamped, "hw_sim/disturbance", 10)
@@ -220,12 +237,20 @@ class HwSimNode(Node):
             "arm_cmd": self.create_subscription(ArmCommand, "arm_cmd", self._on_arms, SENSOR_QOS),
         }
         self.last_stamp = {t: -1 for t in COMMAND_TOPICS}
+        self.publisher_cache: dict[str, tuple[float, bool]] = {}
+        # lockstep: commands applied one period late, by stamp -> (message, apply)
+        self.lagged: dict[str, dict] = ({t: {} for t in p["lockstep_lag_topics"]}
+                                        if self.lockstep else {})
         self.create_service(ApplyDisturbance, "hw_sim/apply_disturbance", self._srv_disturbance)
         self.create_service(ResetSimulation, "hw_sim/reset", self._srv_reset)
         self.create_service(SetObstacles, "hw_sim/set_obstacles", self._srv_obstacles)
 
         # diagnostics bookkeeping
-        self.counts = {"refused": 0, "saturated": 0, "lockstep_timeouts": 0}
+        # ball_cmd_periods / ball_cmd_late: control periods integrated since the first ball
+        # command, and those integrated without the command answering that period's
+        # sensors (real time: the loop missed its deadline; lockstep: a timeout)
+        self.counts = {"refused": 0, "saturated": 0, "lockstep_timeouts": 0,
+                       "ball_cmd_periods": 0, "ball_cmd_late": 0}
         self.window = {"error": [], "warn": []}
         self.last_diag_tick = -10**12
         self.last_status = None
@@ -238,7 +263,8 @@ class HwSimNode(Node):
         self.wait_start = self.created
         self.last_republish = self.created
         self.rt_anchor = (time.monotonic(), self.sim.control_tick)
-        period = 0.002 if self.lockstep else max(0.001, min(0.005, 1.0 / p["control_rate"] / p["real_time_factor"]))
+        # lockstep: the timer only paces, times out and re-sends tick 0
+        period = (0.002 if p["lockstep_pace"] > 0 else 0.01) if self.lockstep else max(0.001, min(0.005, 1.0 / p["control_rate"] / p["real_time_factor"]))
         self.max_catchup = max(20, int(4 * period * p["real_time_factor"] * p["control_rate"]))
         self.timer = self.create_timer(period, self._on_timer, clock=steady)
         self._publish_tick()
@@ -254,34 +280,72 @@ class HwSimNode(Node):
     # -- commands ----------------------------------------------------------------------
     def _note(self, topic: str, msg, result) -> None:
         self.last_stamp[topic] = max(self.last_stamp[topic], time_to_ns(msg.header.stamp))
-        if not result.accepted:
-            self.counts["refused"] += 1
-        elif result.saturated:
-            self.counts["saturated"] += 1
+        if result is not None:
+            self._count(result)
         self._collect_events()
         if self.lockstep:
             self._try_advance()
 
+    def _count(self, result) -> None:
+        if not result.accepted:
+            self.counts["refused"] += 1
+        elif result.saturated:
+            self.counts["saturated"] += 1
+
+    def _command(self, topic: str, msg, apply) -> None:
+        """Apply a command now, or (lockstep, a ``lockstep_lag_topics`` topic) keep it
+        for the control period after the one it answers (``_apply_lagged``)."""
+        if topic in self.lagged:
+            self.lagged[topic][time_to_ns(msg.header.stamp)] = (msg, apply)
+            self._note(topic, msg, None)
+        else:
+            self._note(topic, msg, apply(msg))
+
+    def _apply_lagged(self) -> None:
+        """Before integrating tick k: apply each lagged topic's command stamped k-1 (or
+        its latest older one), whatever else has arrived since: deterministic."""
+        due = self.sim.stamp_ns - self.sim.control_period_ns
+        for buffer in self.lagged.values():
+            stamps = [t for t in buffer if t <= due]
+            if not stamps:
+                continue
+            msg, apply = buffer[max(stamps)]
+            self._count(apply(msg))
+            for t in stamps:
+                del buffer[t]
+
     def _on_ball(self, msg: BallMotorCommand) -> None:
-        self._note("ball_motor_cmd", msg, self.sim.set_ball_currents(list(msg.currents)))
+        self._command("ball_motor_cmd", msg, lambda m: self.sim.set_ball_currents(list(m.currents)))
 
     def _on_yaw(self, msg: YawCommand) -> None:
-        self._note("yaw_cmd", msg, self.sim.set_yaw_torque(msg.torque))
+        self._command("yaw_cmd", msg, lambda m: self.sim.set_yaw_torque(m.torque))
 
     def _on_legs(self, msg: LegCommand) -> None:
-        self._note("leg_cmd", msg, self.sim.set_leg_velocities(list(msg.velocity)))
+        self._command("leg_cmd", msg, lambda m: self.sim.set_leg_velocities(list(m.velocity)))
 
     def _on_arms(self, msg: ArmCommand) -> None:
-        self._note("arm_cmd", msg, self.sim.set_arm_torques(list(msg.joint_names), list(msg.effort)))
+        self._command("arm_cmd", msg, lambda m: self.sim.set_arm_torques(list(m.joint_names),
+                                                                         list(m.effort)))
 
     # -- time ---------------------------------------------------------------------------
     def _has_publishers(self, topic: str) -> bool:
-        return self.count_publishers(self.subs[topic].topic_name) > 0
+        """Whether ``topic`` has a publisher, re-queried at most every 0.2 wall s (a graph
+        query costs more than a whole control period's messages)."""
+        now = time.monotonic()
+        cached = self.publisher_cache.get(topic)
+        if cached is None or now - cached[0] > 0.2:
+            cached = (now, self.count_publishers(self.subs[topic].topic_name) > 0)
+            self.publisher_cache[topic] = cached
+        return cached[1]
 
-    def _ready(self) -> bool:
+    def _ready(self, lag: bool = True) -> bool:
+        """Every lockstep topic with a publisher has answered this tick (a lagged topic:
+        the previous tick, unless ``lag`` is False as at the start, where every
+        controller must have answered tick 0 so that the run starts the same way)."""
         stamp = self.sim.stamp_ns
         for topic in self.lockstep_topics:
-            if self.last_stamp[topic] >= stamp:
+            needed = stamp - self.sim.control_period_ns if lag and topic in self.lagged else stamp
+            if self.last_stamp[topic] >= needed:
                 continue
             if self._has_publishers(topic):
                 return False
@@ -291,7 +355,7 @@ class HwSimNode(Node):
         now = time.monotonic()
         if not self.started:
             all_there = all(self._has_publishers(t) for t in self.lockstep_topics)
-            if not (all_there and self._ready()) and now - self.created < self.p["lockstep_start_timeout"]:
+            if not (all_there and self._ready(lag=False)) and now - self.created < self.p["lockstep_start_timeout"]:
                 if now - self.last_republish > 0.1:
                     self.last_republish = now
                     self._publish_tick(republish=True)
@@ -337,6 +401,12 @@ class HwSimNode(Node):
             self._advance()
 
     def _advance(self) -> None:
+        self._apply_lagged()
+        answered = self.last_stamp["ball_motor_cmd"]
+        if answered >= 0:
+            self.counts["ball_cmd_periods"] += 1
+            if answered < self.sim.stamp_ns:
+                self.counts["ball_cmd_late"] += 1
         try:
             self.sim.step_control()
         except FloatingPointError as exc:
@@ -345,6 +415,7 @@ class HwSimNode(Node):
             p = self.p
             self.sim.reset(p["initial.x"], p["initial.y"], p["initial.yaw"], p["initial.roll"],
                            p["initial.pitch"], p["initial.legs_down"])
+            self.reset_stamp_ns = self.sim.stamp_ns     # published next, from the reset state
         self.wait_start = time.monotonic()
         self._collect_events()
         self._publish_tick()
@@ -358,8 +429,9 @@ class HwSimNode(Node):
     def _publish_tick(self, republish: bool = False) -> None:
         sim, m = self.sim, self.sim.measurement
         stamp = ns_to_time(m.stamp_ns)
-        if not republish:
-            self.pub_clock.publish(ClockMsg(clock=stamp))
+        marker = TimeReference(time_ref=ns_to_time(self.reset_stamp_ns), source="hw_sim/reset")
+        marker.header.stamp = stamp
+        self.pub_reset_marker.publish(marker)
         imu = Imu()
         imu.header.stamp, imu.header.frame_id = stamp, "imu_link"
         q = m.imu.orientation
@@ -378,9 +450,6 @@ class HwSimNode(Node):
         hoofs.header.stamp = stamp
         hoofs.contact = [bool(c) for c in m.hoof_contact]
         self.pub_hoofs.publish(hoofs)
-        self._publish_truth(stamp, m.truth)
-        if m.scan is not None:
-            self._publish_scan(stamp, m.scan)
         js = JointState()
         js.header.stamp = stamp
         js.name = m.joint_names
@@ -388,6 +457,13 @@ class HwSimNode(Node):
         js.velocity = [float(v) for v in m.joint_velocity]
         js.effort = [float(v) for v in m.joint_effort]
         self.pub_joints.publish(js)
+        # the estimator's three inputs go first: they start the tick's critical path
+        if not republish and m.tick % self.clock_every == 0:
+            self.pub_clock.publish(ClockMsg(clock=stamp))
+        if self.pub_truth.get_subscription_count() or self.pub_odom.get_subscription_count():
+            self._publish_truth(stamp, m.truth)
+        if m.scan is not None:
+            self._publish_scan(stamp, m.scan)
         if republish:
             return
         self._publish_push(stamp)
@@ -484,7 +560,9 @@ class HwSimNode(Node):
         timing.values = [KeyValue(key="mode", value="lockstep" if self.lockstep else "real_time"),
                          KeyValue(key="sim_time", value=f"{self.sim.time:.3f}"),
                          KeyValue(key="achieved_real_time_factor", value=f"{rtf:.3f}"),
-                         KeyValue(key="lockstep_timeouts", value=str(self.counts["lockstep_timeouts"]))]
+                         KeyValue(key="lockstep_timeouts", value=str(self.counts["lockstep_timeouts"])),
+                         KeyValue(key="ball_cmd_periods", value=str(self.counts["ball_cmd_periods"])),
+                         KeyValue(key="ball_cmd_late", value=str(self.counts["ball_cmd_late"]))]
         msg.status = [cmd, safety, timing]
         self.pub_diag.publish(msg)
         self.window = {"error": [], "warn": []}
@@ -513,6 +591,10 @@ class HwSimNode(Node):
                                 request.legs_down)
         response.success, response.message = result.accepted, result.message
         if result.accepted:
+            # the next tick published is the first one integrated from the reset state
+            self.reset_stamp_ns = self.sim.stamp_ns + self.sim.control_period_ns
+            for buffer in self.lagged.values():
+                buffer.clear()          # commands for the old state must not reach the new one
             self._collect_events()
             if self.sim.status != self.last_status:
                 self.pub_status.publish(String(data=self.sim.status))
@@ -537,28 +619,7 @@ def _diag3(v: float):
 
 
 def main(args=None) -> None:
-    rclpy.init(args=args)
-    node = None
-    code = 0
-    try:
-        node = HwSimNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
-        pass
-    except RuntimeError:
-        # SIGINT shuts the context down under the executor; rclpy can then fail to
-        # take a message that was in flight. That is a clean stop, not an error.
-        if rclpy.ok():
-            raise
-    except (MapError, ValueError) as exc:
-        print(f"hw_sim: {exc}", file=sys.stderr)
-        code = 1
-    finally:
-        if node is not None:
-            print_publication_counts(node)   # the executor has stopped: final counts
-            node.destroy_node()
-        rclpy.try_shutdown()
-    sys.exit(code)
+    run(HwSimNode, args, user_errors=(MapError, ValueError))
 
 
 if __name__ == "__main__":

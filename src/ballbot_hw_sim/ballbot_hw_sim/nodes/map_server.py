@@ -16,8 +16,9 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from ballbot_dynamics.node_params import declare_from_config
-from ballbot_dynamics.publication_counter import count_publications, print_publication_counts
+from ballbot_common.node_params import declare_from_config
+from ballbot_common.node_main import run
+from ballbot_common.publication_counter import count_publications
 
 from ..maps import MapError, OccupancyMap, load_map
 from ..sensors import quaternion_from_euler
@@ -82,28 +83,7 @@ class MapServerNode(Node):
 
 
 def main(args=None) -> None:
-    rclpy.init(args=args)
-    node = None
-    code = 0
-    try:
-        node = MapServerNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
-        pass
-    except RuntimeError:
-        # SIGINT shuts the context down under the executor; rclpy can then fail to
-        # take a message that was in flight. That is a clean stop, not an error.
-        if rclpy.ok():
-            raise
-    except (MapError, ValueError) as exc:
-        print(f"map_server: cannot serve the map: {exc}", file=sys.stderr, flush=True)
-        code = 1
-    finally:
-        if node is not None:
-            print_publication_counts(node)   # the executor has stopped: final counts
-            node.destroy_node()
-        rclpy.try_shutdown()
-    sys.exit(code)
+    run(MapServerNode, args, user_errors=(MapError, ValueError))
 
 
 if __name__ == "__main__":

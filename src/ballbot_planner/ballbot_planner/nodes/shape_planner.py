@@ -20,8 +20,9 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.node import Node
 
 from ballbot_dynamics import MODEL_NAMES
-from ballbot_dynamics.node_params import declare_from_config
-from ballbot_dynamics.publication_counter import count_publications, print_publication_counts
+from ballbot_common.node_params import declare_from_config
+from ballbot_common.node_main import run
+from ballbot_common.publication_counter import count_publications
 from ballbot_msgs.msg import ReferencePoint, ReferenceTrajectory, ShapeTrajectory
 from ballbot_msgs.srv import PlanShapeTrajectory
 
@@ -175,21 +176,7 @@ class ShapePlannerNode(Node):
 
 
 def main(args=None):
-    rclpy.init(args=args)
-    node = ShapePlannerNode()
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, rclpy.executors.ExternalShutdownException):
-        pass
-    except RuntimeError:
-        # SIGINT shuts the context down under the executor; rclpy can then fail to
-        # take a message that was in flight. That is a clean stop, not an error.
-        if rclpy.ok():
-            raise
-    finally:
-        print_publication_counts(node)   # the executor has stopped: final counts
-        node.destroy_node()
-        rclpy.try_shutdown()
+    run(ShapePlannerNode, args)
 
 
 if __name__ == "__main__":

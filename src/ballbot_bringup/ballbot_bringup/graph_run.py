@@ -1,13 +1,18 @@
 """Run hw_sim + the control nodes as real processes and observe them (scenarios, bench, tests).
 
-``GraphRun`` starts the installed executables (each with its package's
-``config/<node>.yaml`` plus overrides, ``use_sim_time`` on) in a
-``ballbot_bringup.processes.ProcessGroup`` and an in-process rclpy observer node that
-records the simulator's ground truth (``ground_truth/state``), the estimate
-(``ballbot_state``), ``hw_sim/status``, ``mode`` and ``diagnostics``, and calls
-``set_mode``, ``hw_sim/apply_disturbance``, publishes ``cmd_vel``, ``heading_cmd``,
-``arm_trajectory``. Nothing here feeds the controllers: it only watches and commands
-through the public interfaces. Imports rclpy (not a core module).
+``GraphRun`` starts nodes of the ``sim`` (or, with ``arms=True``, ``sim_arms``) launch
+description (:mod:`ballbot_bringup.graph`, the one source of launch descriptions) with
+the command lines of :mod:`ballbot_bringup.launcher` (each node's package
+``config/<node>.yaml`` plus the description's overrides and this run's, typed as the
+node declares them) in a ``ballbot_bringup.processes.ProcessGroup``: hw_sim and the
+balancing controllers (``stack=True``: those five in one ``control_stack`` process),
+the arm controller with ``arms=True``, shape_planner with ``planner=True``; no
+map_server. An in-process rclpy observer node records the simulator's ground truth
+(``ground_truth/state``), the estimate (``ballbot_state``), ``hw_sim/status``,
+``mode`` and ``diagnostics``, and calls ``set_mode``, ``hw_sim/apply_disturbance``,
+publishes ``cmd_vel``, ``heading_cmd``, ``arm_trajectory``. Nothing here feeds the
+controllers: it only watches and commands through the public interfaces.
+:func:`graph_run_processes` (no rclpy) gives the command lines a run would start.
 """
 from __future__ import annotations
 
@@ -19,8 +24,57 @@ from pathlib import Path
 
 import numpy as np
 
-CONTROLLERS = ("state_estimator", "balance_controller", "outer_loop", "yaw_controller",
-               "leg_controller")
+from . import graph
+from .launcher import composed_argv, node_argv
+
+CONTROLLERS = graph.CONTROLLERS
+#: the executable that runs the five CONTROLLERS in one process (``stack=True``)
+STACK = ("ballbot_control", "control_stack")
+
+
+def _physics_rate(rate: float) -> int:
+    control = int(round(rate))
+    return 1000 if control in (100, 200, 500, 1000) else control * 5
+
+
+def graph_run_processes(rate: float = 200.0, lockstep: bool = True,
+                        model: str = "ballbot_3d", legs_down: bool = False,
+                        arms: bool = False, seed: int = 0, hw_params: dict | None = None,
+                        node_params: dict | None = None, controllers=CONTROLLERS,
+                        stack: bool = False, planner: bool = False
+                        ) -> list[tuple[str, list[str]]]:
+    """(process name, argv) of the processes a :class:`GraphRun` starts, in start order
+    (hw_sim last). ``hw_params``: hw_sim overrides; ``node_params``: {executable:
+    overrides}. Overrides are typed like the launcher's; undeclared ones are refused."""
+    description = "sim_arms" if arms else "sim"
+    specs, _ = graph.describe(description, {
+        "rate": repr(float(rate)), "lockstep": "true" if lockstep else "false",
+        "legs_down": "true" if legs_down else "false"})
+    node_params = node_params or {}
+    by_name = {}
+    for spec in specs:
+        extra = dict(node_params.get(spec.name, {}))
+        if "model" in spec.params:
+            extra.setdefault("model", model)
+        if spec.name == "hw_sim":
+            extra = {"physics_rate": _physics_rate(rate), "seed": seed,
+                     "initial.x": 0.0, "initial.y": 0.0,
+                     "use_sim_time": False,      # hw_sim makes the time
+                     **extra, **(hw_params or {})}
+        by_name[spec.name] = graph.with_params(spec, extra)
+    wanted = list(controllers) + (["arm_controller"] if arms else [])
+    if planner:
+        wanted.append("shape_planner")
+    unknown = [n for n in wanted if n not in by_name]
+    if unknown:
+        raise ValueError(f"not nodes of the {description} description: {unknown}")
+    processes = []
+    if stack:
+        processes.append((STACK[1], composed_argv(*STACK, [by_name[n] for n in CONTROLLERS])))
+        wanted = [n for n in wanted if n not in CONTROLLERS]
+    processes += [(name, node_argv(by_name[name])) for name in wanted]
+    processes.append(("hw_sim", node_argv(by_name["hw_sim"])))
+    return processes
 
 
 @dataclass
@@ -58,20 +112,6 @@ class Records:
         return out
 
 
-def _node_argv(package: str, exe: str, params: dict) -> list[str]:
-    from ballbot_bringup.ament import find_executable, package_share
-
-    argv = [str(find_executable(package, exe)), "--ros-args", "-r", f"__node:={exe}"]
-    f = package_share(package) / "config" / f"{exe}.yaml"
-    if f.exists():
-        argv += ["--params-file", str(f)]
-    for k, v in params.items():
-        text = ("true" if v else "false") if isinstance(v, bool) else (
-            "[" + ",".join(str(x) for x in v) + "]" if isinstance(v, (list, tuple)) else str(v))
-        argv += ["-p", f"{k}:={text}"]
-    return argv
-
-
 class GraphRun:
     """hw_sim + controllers as processes; ``advance(t)`` waits for simulated time t."""
 
@@ -79,54 +119,39 @@ class GraphRun:
                  legs_down: bool = False, arms: bool = False, seed: int = 0,
                  hw_params: dict | None = None, node_params: dict | None = None,
                  controllers=CONTROLLERS, log_dir: Path | None = None, echo=None,
-                 timing: bool = False, stack: bool = False):
+                 timing: bool = False, stack: bool = False, planner: bool = False,
+                 record_states: bool = True):
         import rclpy
-        from rclpy.executors import SingleThreadedExecutor
-        from ballbot_bringup.processes import ProcessGroup
+        from ballbot_common.executor import make_executor
 
+        from .processes import ProcessGroup
+
+        # the command lines first: a bad override fails before anything starts
+        processes = graph_run_processes(rate, lockstep, model, legs_down, arms, seed,
+                                        hw_params, node_params, controllers, stack, planner)
         self.rate = float(rate)
         self.group = ProcessGroup(log_dir=log_dir, echo=echo)
-        hw = {"model": model, "lockstep": lockstep, "control_rate": int(round(rate)),
-              "physics_rate": 1000 if int(round(rate)) in (100, 200, 500, 1000) else int(round(rate)) * 5,
-              "seed": seed, "initial.legs_down": legs_down, "initial.x": 0.0, "initial.y": 0.0,
-              "use_sim_time": False, **(hw_params or {})}
         self.context = rclpy.Context()
         rclpy.init(context=self.context)
         self.node = rclpy.create_node("control_scenario_observer", context=self.context)
         self.rec = Records()
         self.timing = timing
+        # record_states=False: the observer follows time on clock instead of recording
+        # ground truth and estimate every tick (a benchmark's observer must cost the
+        # graph as little as possible: each subscriber is one more delivery per tick)
+        self.record_states = record_states
         self._setup_observer()
-        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor = make_executor(context=self.context)
         self.executor.add_node(self.node)
         self._thread = threading.Thread(target=self._spin, daemon=True)
         self._thread.start()
-        names = list(controllers) + (["arm_controller"] if arms else [])
-        if stack:                       # the five balancing nodes in one process
-            from ballbot_bringup.ament import find_executable
-            argv = [str(find_executable("ballbot_control", "control_stack")), "--ros-args",
-                    "-p", f"control_rate:={float(rate)}", "-p", "use_sim_time:=true"]
-            for exe in CONTROLLERS:
-                if model != "ballbot_3d":
-                    argv += ["-p", f"{exe}:model:={model}"]
-                for k, v in (node_params or {}).get(exe, {}).items():
-                    text = ("true" if v else "false") if isinstance(v, bool) else str(v)
-                    argv += ["-p", f"{exe}:{k}:={text}"]
-            self.group.start("control_stack", argv)
-            names = [n for n in names if n not in CONTROLLERS]
-        for exe in names:
-            params = {"control_rate": float(rate), "use_sim_time": True}
-            if exe in ("balance_controller", "outer_loop", "state_estimator", "yaw_controller",
-                       "leg_controller") and model != "ballbot_3d":
-                params["model"] = model
-            params.update((node_params or {}).get(exe, {}))
-            self.group.start(exe, _node_argv("ballbot_control", exe, params))
-        self.group.start("hw_sim", _node_argv("ballbot_hw_sim", "hw_sim", hw))
+        for name, argv in processes:
+            self.group.start(name, argv)
 
     # ---------------------------------------------------------------- observer
     def _spin(self):
         try:
-            while self.context.ok():
-                self.executor.spin_once(timeout_sec=0.05)
+            self.executor.spin()        # until close() requests the stop
         except Exception:
             pass
 
@@ -180,7 +205,15 @@ class GraphRun:
                     "_level": int.from_bytes(s.level, "little") if isinstance(s.level, bytes) else int(s.level),
                     "_message": s.message}
 
-        n.create_subscription(BallbotState, "ground_truth/state", on_truth, rel)
+        if self.record_states:
+            n.create_subscription(BallbotState, "ground_truth/state", on_truth, rel)
+            n.create_subscription(BallbotState, "ballbot_state", on_est, rel)
+        else:
+            from rosgraph_msgs.msg import Clock
+
+            def on_clock(m):
+                self.latest_t = m.clock.sec + m.clock.nanosec * 1e-9
+            n.create_subscription(Clock, "clock", on_clock, rel)
         if self.timing:
             from ballbot_msgs.msg import BallMotorCommand
 
@@ -188,7 +221,6 @@ class GraphRun:
                 self.rec.cmd_arrivals.append((m.header.stamp.sec * 10**9 + m.header.stamp.nanosec,
                                               time.monotonic()))
             n.create_subscription(BallMotorCommand, "ball_motor_cmd", on_cmd, rel)
-        n.create_subscription(BallbotState, "ballbot_state", on_est, rel)
         n.create_subscription(String, "hw_sim/status", on_status, latched)
         n.create_subscription(String, "mode", on_mode, latched)
         n.create_subscription(DiagnosticArray, "diagnostics", on_diag, 50)
@@ -255,13 +287,18 @@ class GraphRun:
         self.pub_arm.publish(msg)
 
     def close(self) -> dict:
+        """Stop the processes ({name: exit code}), then the observer."""
         codes = self.group.stop()
+        # the spin thread must be out of its wait before the node goes: the lean
+        # executor's wait set holds the entities without pinning them
+        self.executor.request_stop()
+        self._thread.join(timeout=5.0)
         try:
-            self.executor.shutdown(timeout_sec=1.0)
-            self.node.destroy_node()
+            if not self._thread.is_alive():
+                self.executor.shutdown(timeout_sec=1.0)
+                self.node.destroy_node()
         finally:
             self.context.try_shutdown()
-            self._thread.join(timeout=2.0)
         return codes
 
     def __enter__(self):

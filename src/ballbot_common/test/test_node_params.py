@@ -4,8 +4,8 @@ import math
 
 import pytest
 
-from ballbot_dynamics import node_params
-from ballbot_dynamics.node_params import ParameterError, check_value
+from ballbot_common import node_params
+from ballbot_common.node_params import ParameterError, check_value
 
 
 def test_types_follow_the_default():

@@ -8,11 +8,14 @@ On shutdown the node prints one line, :func:`print_publication_counts`::
     ballbot-publication-counts {"counts": {"/clock": 4021, ...}, "node": "/hw_sim"}
 
 which :func:`parse_publication_counts` reads back from a log (the recording test
-compares them with a bag's per-topic counts). SIGINT raises KeyboardInterrupt at any
-point of the main thread; a ``publish()`` it cuts short may or may not have sent its
-message, so the line also lists such calls as ``"interrupted": {topic: n}`` (at most
-one per thread; usually absent). The publishers rclpy makes itself
-(``/rosout``, ``/parameter_events``) are not counted.
+compares them with a bag's per-topic counts). ``node_main.run`` prints it after the
+graceful stop (``graceful_stop``): the executor has returned and every publisher's
+messages are acknowledged by the subscribers (bounded wait), so each counted message
+has been delivered to whoever was subscribed. A ``publish()`` that did not return (an
+exception, e.g. a KeyboardInterrupt in a process that keeps Python's default SIGINT
+handler, which ``run`` does not) may or may not have sent its message: the line lists
+such calls as ``"interrupted": {topic: n}`` (absent under ``run``). The publishers rclpy
+makes itself (``/rosout``, ``/parameter_events``) are not counted.
 
 Recording without loss: DDS delivers nothing a publisher sends before it has
 discovered a subscription, and discovery of a new process takes ~0.5 s (seconds on a
@@ -50,12 +53,15 @@ def _hidden(topic: str) -> bool:
 
 def wait_for_subscriber(node, topic: str, subscriber: str, timeout: float = WAIT_TIMEOUT) -> bool:
     """Until node ``subscriber`` has a subscription on ``topic`` in ``node``'s graph
-    (then this process's writers have matched it); False after ``timeout`` s."""
+    (then this process's writers have matched it); False after ``timeout`` s, or at
+    once when the node's executor was asked to stop (``executor.request_stop``)."""
     deadline = time.monotonic() + timeout
     while True:
         if any(info.node_name == subscriber
                for info in node.get_subscriptions_info_by_topic(topic)):
             return True
+        if getattr(getattr(node, "executor", None), "stop_requested", False):
+            return False
         if time.monotonic() > deadline:
             print(f"{node.get_name()}: no subscription of {subscriber} on {topic} after "
                   f"{timeout:g} s; publishing anyway", file=sys.stderr, flush=True)
@@ -108,8 +114,9 @@ def publication_counts(node) -> dict[str, int]:
 
 
 def interrupted_publications(node) -> dict[str, int]:
-    """{topic: publish() calls left unfinished} -- by the KeyboardInterrupt that SIGINT
-    raises anywhere in the main thread: such a message may or may not have been sent."""
+    """{topic: publish() calls left unfinished} (by an exception such as the
+    KeyboardInterrupt of Python's default SIGINT handler): such a message may or may
+    not have been sent. Empty for a node stopped by ``node_main.run``."""
     counts = getattr(node, _ATTR, None)
     if counts is None:
         return {}

@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 from typing import Any, Callable
 
-from .config import load_yaml
+from ballbot_dynamics.config import load_yaml
 
 
 class ParameterError(ValueError):

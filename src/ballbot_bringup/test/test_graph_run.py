@@ -1,0 +1,82 @@
+"""GraphRun's processes come from the launch description (ballbot_bringup.graph) and the
+launcher's command lines; one short run through the graph (stack=True) balances."""
+import pytest
+
+from ballbot_bringup import graph, launcher
+from ballbot_bringup.graph_run import CONTROLLERS, graph_run_processes
+
+
+def _params(argv, prefix=""):
+    """-p key:=value pairs of a command line (only those addressed to ``prefix``)."""
+    out = {}
+    for flag, arg in zip(argv, argv[1:]):
+        if flag == "-p" and arg.startswith(prefix):
+            key, _, value = arg[len(prefix):].partition(":=")
+            out[key] = value
+    return out
+
+
+def test_processes_are_the_description_nodes_with_launcher_argv():
+    procs = dict(graph_run_processes(rate=500, lockstep=False, legs_down=True, seed=4))
+    assert list(procs) == [*CONTROLLERS, "hw_sim"]          # hw_sim last, no map_server
+    specs = {s.name: s for s in graph.describe("sim", {"rate": "500", "lockstep": "false",
+                                                       "legs_down": "true"})[0]}
+    # a controller's command line is exactly the launcher's for the description's node
+    assert procs["outer_loop"] == launcher.node_argv(specs["outer_loop"])
+    hw = _params(procs["hw_sim"])
+    assert hw["control_rate"] == "500" and hw["lockstep"] == "false"   # int, as declared
+    assert hw["initial.legs_down"] == "true" and hw["seed"] == "4"
+    assert hw["physics_rate"] == "1000" and hw["use_sim_time"] == "false"
+    assert "--params-file" in procs["hw_sim"]
+    assert _params(procs["balance_controller"])["control_rate"] == "500.0"   # float
+
+
+def test_overrides_are_typed_and_checked():
+    procs = dict(graph_run_processes(
+        model="ballbot_3d_arms", arms=True, planner=True,
+        hw_params={"lockstep_timeout": 60, "initial.roll": 0.01},
+        node_params={"shape_planner": {"preload_models": ["ballbot_3d_arms"]}}))
+    assert {"arm_controller", "shape_planner"} <= set(procs)
+    hw = _params(procs["hw_sim"])
+    assert hw["lockstep_timeout"] == "60.0" and hw["model"] == "ballbot_3d_arms"
+    assert _params(procs["arm_controller"])["model"] == "ballbot_3d_arms"
+    assert _params(procs["shape_planner"])["preload_models"] == "[ballbot_3d_arms]"
+    with pytest.raises(ValueError, match="declares no parameter 'no_such'"):
+        graph_run_processes(node_params={"outer_loop": {"no_such": 1}})
+    with pytest.raises(ValueError, match="not nodes of the sim description"):
+        graph_run_processes(controllers=("state_estimator", "navigator"))
+
+
+def test_stack_runs_the_five_controllers_in_one_process():
+    procs = dict(graph_run_processes(
+        stack=True, arms=True, model="ballbot_3d_arms",
+        node_params={"leg_controller": {"adjust_enabled": False}}))
+    assert list(procs) == ["control_stack", "arm_controller", "hw_sim"]
+    argv = procs["control_stack"]
+    assert argv[0].endswith("control_stack")
+    assert argv.count("--params-file") == len(CONTROLLERS)
+    for exe in CONTROLLERS:
+        p = _params(argv, f"{exe}:")
+        assert p["model"] == "ballbot_3d_arms" and p["control_rate"] == "200.0"
+        assert p["use_sim_time"] == "true"
+    assert _params(argv, "leg_controller:")["adjust_enabled"] == "false"
+
+
+@pytest.mark.graph
+@pytest.mark.slow
+def test_stack_graph_balances(tmp_path):
+    from ballbot_bringup.graph_run import GraphRun
+
+    g = GraphRun(stack=True, log_dir=tmp_path / "logs")
+    try:
+        g.wait_started()     # the observer sees the run from when it is discovered
+        t0 = g.now()
+        g.advance(t0 + 1.0)
+        assert g.latest_status != "fallen"
+        a = g.rec.arrays(t0)
+        assert len(a["t"]) > 50 and max(abs(a["roll"]).max(), abs(a["pitch"]).max()) < 0.05
+        ok, msg = g.set_mode("station_keep")
+        assert ok, msg
+    finally:
+        codes = g.close()
+    assert codes == {"control_stack": 0, "hw_sim": 0}, codes

@@ -1,0 +1,1 @@
+"""Shared rclpy plumbing of the ballbot nodes (see the modules)."""
