@@ -75,6 +75,27 @@ def test_sigterm_stops_everything():
             proc.kill()
 
 
+def test_compose_hosts_the_balancing_nodes_in_one_process():
+    """compose:=true: one control_stack process in place of the five controllers, and
+    still every node of the description on the ROS graph, balancing (time runs in
+    lockstep only if every controller answers)."""
+    specs = graph.describe("sim", {"compose": "true"})[0]
+    hosted = {s.executable for s in specs if s.host}
+    assert hosted == set(graph.CONTROLLERS)
+    proc = start_launch("compose:=true", "lockstep:=true", "legs_down:=false")
+    try:
+        wait_for_line(proc, "nodes up", timeout=90)
+        running = sorted(our_node_processes().values())
+        assert running == sorted({s.executable for s in specs if not s.host} | {graph.CONTROL_HOST})
+        proc.send_signal(signal.SIGTERM)
+        assert proc.wait(timeout=30) == 0
+        time.sleep(0.2)
+        assert our_node_processes() == {}
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+
+
 def test_dead_node_is_named_and_fails_the_launch():
     proc = start_launch()
     try:

@@ -22,6 +22,9 @@ class NodeSpec:
     executable: str
     params: dict[str, Any] = field(default_factory=dict)
     remaps: dict[str, str] = field(default_factory=dict)
+    #: "" = the node runs as its own executable; else the executable (of the same
+    #: package) that hosts it with others in one process (``control_stack``)
+    host: str = ""
 
     @property
     def name(self) -> str:
@@ -81,7 +84,13 @@ OPTIONS: dict[str, Option] = {
                    "second (0: as fast as the graph runs)", lambda s: _non_negative(s, "pace")),
     "legs_down": Option("true", "start at rest on the legs (false: start balancing)", _bool),
     "record": Option("", "record every topic to this rosbag2 (MCAP) directory"),
+    "compose": Option("false", "true: the five balancing controllers in one process "
+                      "(ballbot_control control_stack, one executor): the same nodes and "
+                      "topics with fewer inter-process hops per control period", _bool),
 }
+
+#: the executable that hosts the balancing controllers with compose:=true
+CONTROL_HOST = "control_stack"
 
 CONTROLLERS = ("state_estimator", "balance_controller", "outer_loop", "yaw_controller",
                "leg_controller")
@@ -112,7 +121,9 @@ def _graph(model: str, arms: bool, options: dict[str, Any]) -> list[NodeSpec]:
     ]
     controllers = CONTROLLERS + (("arm_controller",) if arms else ())
     for exe in controllers:
-        nodes.append(NodeSpec("ballbot_control", exe, {"control_rate": rate, "model": model}))
+        host = CONTROL_HOST if options["compose"] and exe in CONTROLLERS else ""
+        nodes.append(NodeSpec("ballbot_control", exe, {"control_rate": rate, "model": model},
+                              host=host))
     nodes.append(NodeSpec("ballbot_planner", "shape_planner", {}))
     return nodes
 
@@ -138,12 +149,38 @@ def describe(name: str, pairs: dict[str, str] | None = None) -> tuple[list[NodeS
     return nodes, options
 
 
+def param_text(value) -> str:
+    """A parameter value as ``-p name:=TEXT`` takes it (YAML: true/false, [a,b])."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, (list, tuple)):
+        return "[" + ",".join(param_text(v) for v in value) + "]"
+    return str(value)
+
+
+def processes(nodes: list[NodeSpec]) -> list[tuple[str, list[NodeSpec]]]:
+    """The processes of a description, in start order: (process name, its nodes). A node
+    with a ``host`` shares one process (named after the host) with the other nodes of
+    that host, placed where the first of them is."""
+    out: list[tuple[str, list[NodeSpec]]] = []
+    hosted: dict[str, list[NodeSpec]] = {}
+    for node in nodes:
+        if not node.host:
+            out.append((node.name, [node]))
+        elif node.host in hosted:
+            hosted[node.host].append(node)
+        else:
+            hosted[node.host] = [node]
+            out.append((node.host, hosted[node.host]))
+    return out
+
+
 def with_params(node: NodeSpec, params: dict[str, Any]) -> NodeSpec:
     """A copy of ``node`` with ``params`` added to its overrides, typed and checked as
     :func:`describe` does (an int for an int parameter, a float for a float one; a
     parameter the node does not declare is refused)."""
     spec = NodeSpec(node.package, node.executable, {**node.params, **params},
-                    dict(node.remaps))
+                    dict(node.remaps), node.host)
     _coerce_to_declared(spec)
     return spec
 

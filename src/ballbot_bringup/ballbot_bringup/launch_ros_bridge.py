@@ -22,12 +22,26 @@ def generate_for(name: str):
         pairs = {key: LaunchConfiguration(key).perform(context) for key in graph.OPTIONS}
         specs, options = graph.describe(name, pairs)
         actions = []
-        for spec in specs:
+
+        def defaults(spec):
             package, rel = spec.params_file
-            params_file = os.path.join(get_package_share_directory(package), rel)
-            parameters = ([params_file] if os.path.exists(params_file) else []) + [spec.params]
+            path = os.path.join(get_package_share_directory(package), rel)
+            return [path] if os.path.exists(path) else []
+
+        for _process, hosted in graph.processes(specs):
+            spec = hosted[0]
+            if spec.host:
+                # several nodes in one process: every node's defaults file (each keyed
+                # by its node name) and its overrides addressed to it by name
+                files = [f for s in hosted for f in defaults(s)]
+                overrides = [arg for s in hosted for key, value in s.params.items()
+                             for arg in ("-p", f"{s.name}:{key}:={graph.param_text(value)}")]
+                actions.append(Node(package=spec.package, executable=spec.host,
+                                    parameters=files, ros_arguments=overrides,
+                                    output="screen"))
+                continue
             actions.append(Node(package=spec.package, executable=spec.executable,
-                                name=spec.name, parameters=parameters,
+                                name=spec.name, parameters=defaults(spec) + [spec.params],
                                 remappings=list(spec.remaps.items()), output="screen"))
         if options["record"]:
             actions.append(ExecuteProcess(

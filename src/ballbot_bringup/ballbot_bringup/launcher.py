@@ -33,7 +33,7 @@ def node_argv(spec: graph.NodeSpec) -> list[str]:
     if params_file is not None:
         argv += ["--params-file", str(params_file)]
     for key, value in spec.params.items():
-        argv += ["-p", f"{key}:={_param_text(value)}"]
+        argv += ["-p", f"{key}:={graph.param_text(value)}"]
     for src, dst in spec.remaps.items():
         argv += ["-r", f"{src}:={dst}"]
     return argv
@@ -49,10 +49,22 @@ def composed_argv(package: str, executable: str, specs: list[graph.NodeSpec]) ->
         if params_file is not None:
             argv += ["--params-file", str(params_file)]
         for key, value in spec.params.items():
-            argv += ["-p", f"{spec.name}:{key}:={_param_text(value)}"]
+            argv += ["-p", f"{spec.name}:{key}:={graph.param_text(value)}"]
         for src, dst in spec.remaps.items():
             argv += ["-r", f"{spec.name}:{src}:={dst}"]
     return argv
+
+
+def process_argvs(nodes: list[graph.NodeSpec]) -> list[tuple[str, list[str]]]:
+    """(process name, command line) of each process of a description (graph.processes:
+    hosted nodes share their host's process)."""
+    out = []
+    for name, specs in graph.processes(nodes):
+        if specs[0].host:
+            out.append((name, composed_argv(specs[0].package, specs[0].host, specs)))
+        else:
+            out.append((name, node_argv(specs[0])))
+    return out
 
 
 def _params_file(spec: graph.NodeSpec) -> Path | None:
@@ -61,12 +73,6 @@ def _params_file(spec: graph.NodeSpec) -> Path | None:
     return path if path.exists() else None
 
 
-def _param_text(value) -> str:
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, (list, tuple)):
-        return "[" + ",".join(_param_text(v) for v in value) + "]"
-    return str(value)
 
 
 RECORDER_NODE = "ballbot_recorder"
@@ -103,7 +109,7 @@ class Launch:
         self._context = None
 
     def start(self, timeout: float = 60.0) -> None:
-        argvs = [(spec.name, node_argv(spec)) for spec in self.nodes]  # fail before starting
+        argvs = process_argvs(self.nodes)  # fail before starting
         self._start_probe()
         env = {}
         if self.options.get("record"):

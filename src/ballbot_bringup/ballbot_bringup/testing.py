@@ -25,6 +25,7 @@ from typing import Callable
 
 import pytest
 
+from .graph import param_text
 from .processes import ProcessGroup
 
 _DOMAIN_LOCK = None
@@ -152,7 +153,7 @@ class GraphHarness:
         argv = [str(find_executable(package, executable)), *(args or [])]
         ros_args = []
         for key, value in (params or {}).items():
-            ros_args += ["-p", f"{key}:={_param_text(value)}"]
+            ros_args += ["-p", f"{key}:={param_text(value)}"]
         for src, dst in (remaps or {}).items():
             ros_args += ["-r", f"{src}:={dst}"]
         if ros_args:
@@ -176,14 +177,6 @@ class GraphHarness:
         if self.group in _LIVE_GROUPS:
             _LIVE_GROUPS.remove(self.group)
         return codes
-
-
-def _param_text(value) -> str:
-    if isinstance(value, bool):
-        return "true" if value else "false"
-    if isinstance(value, (list, tuple)):
-        return "[" + ",".join(_param_text(v) for v in value) + "]"
-    return str(value)
 
 
 @pytest.fixture

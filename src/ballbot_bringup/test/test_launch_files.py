@@ -69,3 +69,37 @@ def test_launch_file_matches_description(fake_launch, name):
     assert hw_sim.kwargs["parameters"][-1]["map"] == "corridor"
     recorder = [n for n in nodes if "cmd" in n.kwargs]
     assert recorder and recorder[0].kwargs["cmd"][-1] == "/tmp/bag"
+
+
+def test_launch_file_composes_the_controllers(fake_launch):
+    """compose:=true: one launch_ros Node runs control_stack, with no node name of its
+    own (its nodes keep theirs), every hosted node's defaults file, and each override
+    addressed to its node by name."""
+    description = load("sim")
+    entities = description.args[0]
+    declared = {e.args[0]: e.kwargs["default_value"] for e in entities if "default_value" in e.kwargs}
+    nodes = entities[-1].kwargs["function"](dict(declared, compose="true", rate="500"))
+    stack = [n for n in nodes if n.kwargs.get("executable") == graph.CONTROL_HOST]
+    assert len(stack) == 1 and "name" not in stack[0].kwargs
+    executables = [n.kwargs.get("executable") for n in nodes]
+    assert not set(graph.CONTROLLERS) & set(executables)
+    files = stack[0].kwargs["parameters"]
+    assert [Path(f).name for f in files] == [f"{c}.yaml" for c in graph.CONTROLLERS]
+    args = stack[0].kwargs["ros_arguments"]
+    pairs = [args[i + 1] for i in range(0, len(args), 2)]
+    assert all(args[i] == "-p" for i in range(0, len(args), 2))
+    for c in graph.CONTROLLERS:
+        assert f"{c}:control_rate:=500.0" in pairs or f"{c}:control_rate:=500" in pairs
+
+
+def test_processes_group_hosted_nodes_where_the_first_one_is():
+    specs, _ = graph.describe("sim_arms", {"compose": "true"})
+    procs = graph.processes(specs)
+    names = [name for name, _ in procs]
+    assert names.count(graph.CONTROL_HOST) == 1
+    hosted = dict(procs)[graph.CONTROL_HOST]
+    assert [s.executable for s in hosted] == list(graph.CONTROLLERS)
+    assert "arm_controller" in names           # not one of control_stack's nodes
+    assert names.index(graph.CONTROL_HOST) < names.index("arm_controller")
+    plain, _ = graph.describe("sim_arms")
+    assert [name for name, _ in graph.processes(plain)] == [s.executable for s in plain]

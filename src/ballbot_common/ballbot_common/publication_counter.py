@@ -154,3 +154,11 @@ def parse_publication_counts(text: str, interrupted: dict | None = None
             interrupted[payload["node"]] = {t: int(n) for t, n in
                                             payload.get("interrupted", {}).items()}
     return out
+
+
+def has_audience(publisher) -> bool:
+    """Whether a publish on ``publisher`` can reach anyone: it has a subscriber, or a
+    recording is under way (``WAIT_ENV`` set: the first publish must happen, and wait
+    for the recorder, even before discovery). A node may skip building and sending a
+    per-tick message nobody takes (a ground truth or odometry with no listener)."""
+    return bool(os.environ.get(WAIT_ENV)) or publisher.get_subscription_count() > 0

@@ -13,7 +13,6 @@ from __future__ import annotations
 import math
 import time
 
-import numpy as np
 from ballbot_msgs.msg import BallbotState, LegCommand
 from ballbot_msgs.srv import SetMode
 from rclpy.node import Node

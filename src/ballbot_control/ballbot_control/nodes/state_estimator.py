@@ -20,6 +20,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import Imu, JointState, TimeReference
 from std_msgs.msg import String
 
+from ballbot_common.publication_counter import has_audience
 from ballbot_dynamics import load_params
 
 from ..estimator import StateEstimator
@@ -116,7 +117,8 @@ class StateEstimatorNode(Node):
     def _on_repeat(self, k):
         """joint_states of the last tick again (hw_sim's tick-0 re-sends): same answer."""
         for pub, msg in zip((self.pub_state, self.pub_odom), self.cache.repeat(k) or ()):
-            pub.publish(msg)
+            if msg is not None:
+                pub.publish(msg)
 
     def _on_tick(self, tick):
         t0 = time.perf_counter()
@@ -168,6 +170,16 @@ class StateEstimatorNode(Node):
         m.arm_velocity = [float(v) for v in s.arm_velocity]
         m.mode = mode
         self.pub_state.publish(m)
+        o = self._odometry(stamp, s) if has_audience(self.pub_odom) else None
+        if o is not None:
+            self.pub_odom.publish(o)
+        self.cache.store(k, m, o)
+        self.stats.tick(k, time.perf_counter() - t0)
+
+
+    @staticmethod
+    def _odometry(stamp, s) -> Odometry:
+        """``odom`` -> ``base_link`` (REP-105): pose in odom, twist in the child frame."""
         o = Odometry()
         o.header.stamp = stamp
         o.header.frame_id = "odom"
@@ -177,13 +189,10 @@ class StateEstimatorNode(Node):
         o.pose.pose.orientation.z = math.sin(s.yaw / 2)
         o.pose.pose.orientation.w = math.cos(s.yaw / 2)
         c, sn = math.cos(s.yaw), math.sin(s.yaw)
-        o.twist.twist.linear.x = c * s.vx + sn * s.vy       # twist in the child frame (REP-105)
+        o.twist.twist.linear.x = c * s.vx + sn * s.vy
         o.twist.twist.linear.y = -sn * s.vx + c * s.vy
         o.twist.twist.angular.z = s.yaw_rate
-        self.pub_odom.publish(o)
-        self.cache.store(k, m, o)
-        self.stats.tick(k, time.perf_counter() - t0)
-
+        return o
 
 def main(args=None):
     run(StateEstimatorNode, args)

@@ -25,10 +25,8 @@ every 0.1 s so late-discovered controllers get them.
 from __future__ import annotations
 
 import math
-import sys
 import time
 
-import rclpy
 from ballbot_msgs.msg import (ArmCommand, BallbotState, BallMotorCommand, HoofContacts,
                               LegCommand, YawCommand)
 from ballbot_msgs.srv import ApplyDisturbance, ResetSimulation, SetObstacles
@@ -45,7 +43,7 @@ from std_msgs.msg import String
 
 from ballbot_common.node_params import declare_from_config
 from ballbot_common.node_main import run
-from ballbot_common.publication_counter import count_publications
+from ballbot_common.publication_counter import count_publications, has_audience
 
 from ..maps import MapError
 from ..obstacles import Obstacle
@@ -460,7 +458,7 @@ class HwSimNode(Node):
         # the estimator's three inputs go first: they start the tick's critical path
         if not republish and m.tick % self.clock_every == 0:
             self.pub_clock.publish(ClockMsg(clock=stamp))
-        if self.pub_truth.get_subscription_count() or self.pub_odom.get_subscription_count():
+        if has_audience(self.pub_truth) or has_audience(self.pub_odom):
             self._publish_truth(stamp, m.truth)
         if m.scan is not None:
             self._publish_scan(stamp, m.scan)

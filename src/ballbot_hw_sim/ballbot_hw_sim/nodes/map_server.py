@@ -7,9 +7,7 @@ status (map name, size) once a second (wall clock).
 """
 from __future__ import annotations
 
-import sys
 
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from nav_msgs.msg import OccupancyGrid
 from rclpy.clock import Clock, ClockType
