@@ -10,8 +10,8 @@ same nodes, topics and parameters:
 
 Measured for each:
 
-* lockstep at 200 Hz and at 500 Hz: simulated seconds per wall second
-  (``*.lockstep_200hz.realtime_factor``, target 3x on 2 cores);
+* lockstep at 200 Hz and at 500 Hz: simulated seconds per wall second, the median of
+  three runs (``*.lockstep_200hz.realtime_factor``, target 3x on 2 cores);
 * real-time mode at 500 Hz (and 200 Hz): the fraction of control periods that hw_sim
   integrated without the ball command answering that period's sensors
   (``*.realtime_500hz.missed_fraction``, target < 1 %; counted by hw_sim itself, the
@@ -72,14 +72,18 @@ def run(quick: bool = False) -> list[dict]:
     os.environ.setdefault("BALLBOT_PARAM_SERVICES", "0")
     sim_s = 1.5 if quick else 10.0
     wall_s = 3.0 if quick else 15.0
+    repeats = 1 if quick else 3     # the factor varies by +-20 % from run to run here
     out = []
     for deployment, stack in (("graph", False), ("stack", True)):
         for rate in (200.0, 500.0):
-            r = _lockstep(rate, sim_s, stack)
+            runs = [_lockstep(rate, sim_s, stack) for _ in range(repeats)]
+            factors = sorted(r["factor"] for r in runs)
+            fell = any(r["fallen"] for r in runs)
             out.append({"metric": f"{deployment}.lockstep_{int(rate)}hz.realtime_factor",
-                        "value": r["factor"], "unit": "x",
+                        "value": factors[len(factors) // 2], "unit": "x",
                         "target": 3.0 if rate == 200.0 else None, "better": "higher",
-                        "note": f"{sim_s} simulated s balancing" + (", FELL" if r["fallen"] else "")})
+                        "note": f"median of {repeats} runs of {sim_s} simulated s balancing "
+                                f"(range {factors[0]:.2f}-{factors[-1]:.2f})" + (", FELL" if fell else "")})
         for rate in (500.0, 200.0):
             r = _realtime(rate, wall_s, stack)
             hz = int(rate)

@@ -255,12 +255,16 @@ def intent(rate=200.0, soft=20.0, hard=80.0):
     out = {}
     with _run("intent", rate=rate, legs_down=False) as g:
         g.wait_started()
-        for label, force, t in (("soft", soft, 3.0), ("hard", hard, None)):
+        # the first push at 5 s: the observer's ground-truth subscription is discovered
+        # while the graph already runs (seconds on a loaded machine)
+        for label, force, t in (("soft", soft, 5.0), ("hard", hard, None)):
             t = t if t is not None else g.now() + 0.5
             g.advance(t)
             time.sleep(1.2)                                  # a fresh outer_loop diagnostics
             s0 = _station(g)
             a0 = g.rec.arrays(t - 0.5, t)
+            if not len(a0["x"]):
+                raise RuntimeError(f"no ground truth observed in [{t - 0.5}, {t}] s")
             p0 = (a0["x"].mean(), a0["y"].mean())
             g.push(0.0, force, 0.2)
             tp = g.now()

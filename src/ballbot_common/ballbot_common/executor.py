@@ -48,9 +48,11 @@ EVENT_POLL_PERIOD = 0.1
 
 
 class _Entities:
-    """The entities of the executor's nodes, gathered once per wait."""
+    """The entities of the executor's nodes, gathered again only after a change (rclpy
+    wakes the executor whenever a node creates or destroys one: ``LeanExecutor.wake``)."""
 
-    __slots__ = ("subs", "timers", "clients", "services", "guards", "events", "counts")
+    __slots__ = ("subs", "timers", "clients", "services", "guards", "events", "counts",
+                 "other_waitables")
 
     def __init__(self, nodes, extra_guards):
         self.subs, self.timers, self.clients, self.services = [], [], [], []
@@ -63,6 +65,7 @@ class _Entities:
             self.guards.extend(node.guards)
             self.events.extend(node.waitables)
         self.guards.extend(extra_guards)
+        self.other_waitables = any(not isinstance(w, EventHandler) for w in self.events)
         self.counts = (len(self.subs), len(self.guards), len(self.timers), len(self.clients),
                        len(self.services), 0)
 
@@ -112,23 +115,34 @@ class LeanExecutor(_Stoppable, SingleThreadedExecutor):
         super().__init__(context=context)
         self._wait_sets: dict[tuple, object] = {}
         self._last_event_poll = -math.inf
+        self._entities: _Entities | None = None
+
+    # -- entity bookkeeping: gathered again after every change ---------------------------
+    def wake(self) -> None:
+        self._entities = None        # a node created or destroyed an entity (or a stop)
+        super().wake()
+
+    def add_node(self, node) -> bool:
+        self._entities = None
+        return super().add_node(node)
+
+    def remove_node(self, node) -> None:
+        self._entities = None
+        super().remove_node(node)
+
+    def _current_entities(self) -> _Entities:
+        ents = self._entities
+        if ents is None:
+            ents = self._entities = _Entities(self.get_nodes(), (self._guard, self._sigint_gc))
+        return ents
 
     # -- the stock path for what needs rclpy's task machinery ---------------------------
-    def _needs_stock_path(self, nodes) -> bool:
-        if self._tasks:
-            return True
-        for node in nodes:
-            for w in node.waitables:
-                if not isinstance(w, EventHandler):
-                    return True
-        return False
-
     def spin_once(self, timeout_sec: Optional[float] = None) -> None:
-        nodes = self.get_nodes()
-        if self._needs_stock_path(nodes):
+        ents = self._current_entities()
+        if self._tasks or ents.other_waitables:
             self._stock_spin_once(timeout_sec)
             return
-        self._lean_once(nodes, timeout_sec)
+        self._lean_once(ents, timeout_sec)
 
     # -- the lean path -------------------------------------------------------------------
     def _make_wait_set(self, counts):
@@ -139,8 +153,7 @@ class LeanExecutor(_Stoppable, SingleThreadedExecutor):
             ws = self._wait_sets[counts] = _rclpy.WaitSet(*counts, self._context.handle)
         return ws
 
-    def _lean_once(self, nodes, timeout_sec) -> None:
-        ents = _Entities(nodes, (self._guard, self._sigint_gc))
+    def _lean_once(self, ents: _Entities, timeout_sec) -> None:
         # QoS event handlers (incompatible QoS/type notices) cost a Python call each per
         # wait; their statuses persist until taken, so polling them at EVENT_POLL_PERIOD
         # loses nothing and keeps them off the per-message path
@@ -170,6 +183,7 @@ class LeanExecutor(_Stoppable, SingleThreadedExecutor):
         except InvalidHandle:
             # an entity was destroyed while we gathered (another thread): gather again
             self._wait_sets.clear()
+            self._entities = None
             return
         ws.wait(timeout_sec_to_nsec(timeout_sec))
         if self._is_shutdown:
@@ -205,6 +219,7 @@ class LeanExecutor(_Stoppable, SingleThreadedExecutor):
         except InvalidHandle:
             # destroyed by a callback of this very batch: the rest is gone with it
             self._wait_sets.clear()
+            self._entities = None
 
     def _finish(self, result) -> None:
         """A coroutine callback continues as an rclpy task (stock path)."""
