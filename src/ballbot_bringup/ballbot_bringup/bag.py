@@ -196,7 +196,14 @@ class Recorder:
             return self.counts
         self.stopped = True
         self._stop.set()
-        self._spin_thread.join()
+        # the drain ends within ~5 s; should the spin thread ever hang in rclpy, the bag
+        # must still be closed (metadata written) with everything received so far
+        self._spin_thread.join(timeout=15.0)
+        if self._spin_thread.is_alive():
+            self.log("bag record: the subscriber thread did not stop; closing the bag anyway")
+        backlog = self._queue.qsize()
+        if backlog > 1000:   # the graph outran the writer: say why the stop takes a while
+            self.log(f"bag record: writing the last {backlog} received messages")
         self._queue.put(None)
         self._write_thread.join()
         try:

@@ -76,6 +76,8 @@ def _params_file(spec: graph.NodeSpec) -> Path | None:
 
 
 RECORDER_NODE = "ballbot_recorder"
+#: wall s the recorder gets after SIGINT to write its backlog and close the bag
+RECORDER_STOP_TIMEOUT = 120.0
 #: The node that makes time and the sensor stream (everything else answers it). With
 #: ``record:=`` it stops before the others (see Launch.stop).
 SOURCE_NODE = "hw_sim"
@@ -160,7 +162,9 @@ class Launch:
         if self.options.get("record"):
             self._stop_source()
         codes = self.group.stop()
-        codes.update(self.recorder.stop(timeout=20.0))
+        # the recorder may still be writing what it received (a lockstep graph can
+        # outrun it): killing it then would lose the bag, so give it time
+        codes.update(self.recorder.stop(timeout=RECORDER_STOP_TIMEOUT))
         if self._probe is not None:
             self._probe.destroy_node()
             self._context.try_shutdown()
