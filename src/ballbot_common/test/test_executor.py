@@ -195,3 +195,34 @@ def test_request_stop_from_another_thread_ends_spin(ctx, cls):
     t0 = time.monotonic()
     ex.spin()                   # would block forever without the stop
     assert time.monotonic() - t0 < 3.0 and rclpy.ok(context=context)
+
+
+def test_entities_created_and_destroyed_while_spinning_are_seen(ctx):
+    """The lean executor gathers its entities again after a change (rclpy wakes it on
+    every create/destroy): a subscription made by a callback receives, a destroyed one
+    is gone, a timer destroyed by its own callback fires no more."""
+    context, node = ctx
+    n = node("changing")
+    pub = n.create_publisher(Int32, "late", 10)
+    got, fired = [], []
+    subs = []
+
+    def make_sub():
+        fired.append(1)
+        if not subs:
+            subs.append(n.create_subscription(Int32, "late", lambda m: got.append(m.data), 10))
+        n.destroy_timer(timer)
+    timer = n.create_timer(0.05, make_sub)
+    ex = LeanExecutor(context=context)
+    ex.add_node(n)
+    spin_until(ex, lambda: subs and pub.get_subscription_count() == 1)
+    pub.publish(Int32(data=7))
+    spin_until(ex, lambda: got == [7])
+    for _ in range(10):
+        ex.spin_once(timeout_sec=0.02)
+    assert fired == [1]
+    n.destroy_subscription(subs[0])
+    pub.publish(Int32(data=8))
+    for _ in range(10):
+        ex.spin_once(timeout_sec=0.02)
+    assert got == [7]
