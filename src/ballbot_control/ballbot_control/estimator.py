@@ -11,7 +11,7 @@
   else a finite difference, then an optional first-order low-pass).
 * Yaw: the body's heading in odom is psi (continuous, not wrapped, so multi-turn
   commands are meaningful); its rate from the gyros (or the yaw joint's rate).
-* Re-anchoring (``reset_ns`` of ``update``, from hw_sim's ``hw_sim/reset_marker``): the
+* Re-anchoring (``reset_ns`` of ``update``, from hw_sim's ``hoof_contacts.reset_stamp``): the
   stamp of the first tick after the latest simulator reset. The update of that tick
   (or, if its marker came late, of the first tick that sees it) starts from scratch,
   as at start-up: odom's origin moves to the drive unit's new pose, the rate filters

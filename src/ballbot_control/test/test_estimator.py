@@ -73,7 +73,7 @@ def _joints(th_x, th_y=0.0, psi=0.0):
 
 
 def test_reset_marker_re_anchors_odom_at_exactly_its_tick_once():
-    """hw_sim/reset_marker: the update of the marked tick restarts odom at the new pose;
+    """hoof_contacts.reset_stamp (the reset marker): the update of the marked tick restarts odom at the new pose;
     later ticks carrying the same marker track from there; a future or absent marker
     changes nothing."""
     r, P = 0.1, 5_000_000

@@ -149,7 +149,7 @@ def test_reset_re_anchors_odom_at_the_first_tick_after_it(graph, ros):
     as it tracked the start before: the rate filters restarted too."""
     from ballbot_msgs.srv import ResetSimulation, SetMode
     from geometry_msgs.msg import Twist
-    from sensor_msgs.msg import TimeReference
+    from ballbot_msgs.msg import HoofContacts
 
     obs = _observer(ros, "observer")
     truth, est, markers = {}, {}, []
@@ -157,7 +157,7 @@ def test_reset_re_anchors_odom_at_the_first_tick_after_it(graph, ros):
                             lambda m: truth.setdefault(_ns(m), m), RELIABLE)
     est_sub = obs.create_subscription(BallbotState, "ballbot_state",
                                       lambda m: est.setdefault(_ns(m), m), RELIABLE)
-    obs.create_subscription(TimeReference, "hw_sim/reset_marker", markers.append, RELIABLE)
+    obs.create_subscription(HoofContacts, "hoof_contacts", markers.append, RELIABLE)
     mode_cli = obs.create_client(SetMode, "set_mode")
     reset_cli = obs.create_client(ResetSimulation, "hw_sim/reset")
     vel = obs.create_publisher(Twist, "cmd_vel", 10)
@@ -204,7 +204,7 @@ def test_reset_re_anchors_odom_at_the_first_tick_after_it(graph, ros):
         stop.set()
         driver.join(timeout=2)
     # the first tick after the reset, as hw_sim names it, is where the estimator restarted
-    first = max(_ns_time(m.time_ref) for m in markers)
+    first = max(_ns_time(m.reset_stamp) for m in markers)
     P = 5_000_000
     assert t_call < first * 1e-9 < t_reset + 0.5     # (the observer lags a little)
     assert f"odom re-anchored at t = {first * 1e-9:.3f} s" in graph.output("state_estimator")

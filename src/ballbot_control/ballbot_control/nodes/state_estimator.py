@@ -1,10 +1,10 @@
 """state_estimator: IMU + encoders -> ``odom`` and ``ballbot_state`` (CONTRACT 2, 3).
 
 Computes tick k when ``joint_states`` and ``imu/data`` of stamp k (and ``hoof_contacts``
-and ``hw_sim/reset_marker`` when published) are in (lockstep pairing, see sync.py), and
-stamps its outputs k; a repeated ``joint_states`` of the last tick re-publishes that
-tick's outputs without updating the estimate. ``hw_sim/reset_marker`` names the first
-tick after a ``hw_sim/reset``: the estimate restarts (odom re-anchored) at that tick.
+when published) are in (lockstep pairing, see sync.py), and stamps its outputs k; a
+repeated ``joint_states`` of the last tick re-publishes that tick's outputs without
+updating the estimate. ``hoof_contacts.reset_stamp`` names the first tick after a
+``hw_sim/reset``: the estimate restarts (odom re-anchored) at that tick.
 The mode in ``ballbot_state`` is the leg controller's ``mode``, overridden by
 ``fallen``/``watchdog`` from ``hw_sim/status``, and by ``watchdog`` when the IMU has been
 stale for ``imu_timeout_periods`` periods (the controllers then go to their safe state).
@@ -17,7 +17,7 @@ import time
 from ballbot_msgs.msg import BallbotState, HoofContacts
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
-from sensor_msgs.msg import Imu, JointState, TimeReference
+from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import String
 
 from ballbot_common.publication_counter import has_audience
@@ -37,7 +37,7 @@ DESCRIPTIONS = {
     "yaw_rate_from_gyro": "true: yaw rate from the gyros; false: from the yaw encoder",
     "imu_timeout_periods": "control periods without a fresh IMU message before the state says watchdog",
     "sync_timeout": "wall s to wait for the IMU/hoof message of a tick before computing without it",
-    "start_timeout": "wall s the first tick waits for the IMU, hoof and reset-marker messages, even "
+    "start_timeout": "wall s the first tick waits for the IMU and hoof messages, even "
                      "before their publishers are discovered (the same start whatever the order)",
     "diagnostics_period": "wall s between diagnostics messages",
 }
@@ -61,7 +61,7 @@ class StateEstimatorNode(Node):
         self.hw_status = "ok"
         self.last_imu_ns: int | None = None
         self.cache = OutputCache()
-        self.sync = TickSync(["imu", "hoofs", "reset"], p["sync_timeout"], self._on_tick,
+        self.sync = TickSync(["imu", "hoofs"], p["sync_timeout"], self._on_tick,
                              on_repeat=self._on_repeat, start_timeout=p["start_timeout"],
                              recent_ns=int(p["imu_timeout_periods"] * self.period * 1e9))
         self.pub_state = self.create_publisher(BallbotState, "ballbot_state", CONTROL_QOS)
@@ -69,13 +69,10 @@ class StateEstimatorNode(Node):
         self.sub_js = self.create_subscription(JointState, "joint_states", self._on_joints, CONTROL_QOS)
         self.sub_imu = self.create_subscription(Imu, "imu/data", self._on_imu, CONTROL_QOS)
         self.sub_hoof = self.create_subscription(HoofContacts, "hoof_contacts", self._on_hoofs, CONTROL_QOS)
-        self.sub_reset = self.create_subscription(TimeReference, "hw_sim/reset_marker",
-                                                  self._on_reset_marker, CONTROL_QOS)
         self.create_subscription(String, "mode", self._on_mode, LATCHED_QOS)
         self.create_subscription(String, "hw_sim/status", self._on_status, LATCHED_QOS)
         self.has_imu = publisher_count_cache(self, self.sub_imu.topic_name)
         self.has_hoofs = publisher_count_cache(self, self.sub_hoof.topic_name)
-        self.has_reset_marker = publisher_count_cache(self, self.sub_reset.topic_name)
         self.poll = steady_timer(self, max(p["sync_timeout"] / 2, 0.001), self._poll)
         self.diag = Diagnostics(self, self.stats, p["diagnostics_period"],
                                 lambda: {"mode": self._mode(), "hw_status": self.hw_status})
@@ -94,13 +91,9 @@ class StateEstimatorNode(Node):
     def _on_hoofs(self, msg):
         self.sync.companion("hoofs", stamp_ns(msg.header.stamp), msg)
 
-    def _on_reset_marker(self, msg):
-        self.sync.companion("reset", stamp_ns(msg.header.stamp), msg)
-
     def _on_joints(self, msg):
         self.sync.set_active("imu", True)   # the IMU is required: its absence is a fault
         self.sync.set_active("hoofs", self.has_hoofs())
-        self.sync.set_active("reset", self.has_reset_marker())
         self.sync.trigger(stamp_ns(msg.header.stamp), msg, time.monotonic())
 
     def _poll(self):
@@ -150,8 +143,8 @@ class StateEstimatorNode(Node):
         else:
             quat, gyro = (0.0, 0.0, 0.0, 1.0), (0.0, 0.0, 0.0)
         hoofs = tick.companions.get("hoofs")
-        marker = tick.companions.get("reset")
-        reset_ns = stamp_ns(marker.time_ref) if marker is not None else None
+        # the reset marker travels with the hoof switches (HoofContacts.reset_stamp)
+        reset_ns = stamp_ns(hoofs.reset_stamp) if hoofs is not None else None
         if self.est.reanchor_due(k, reset_ns):
             self.get_logger().info(f"hw_sim/reset: odom re-anchored at t = {k * 1e-9:.3f} s")
         s = self.est.update(k, quat, gyro, joints, list(hoofs.contact) if hoofs is not None else None,

@@ -1,12 +1,11 @@
 """hw_sim: the simulated ballbot hardware as a ROS 2 node (thin layer over Simulator).
 
 Publishes (relative names): ``clock``; per control period ``imu/data`` (frame
-``imu_link``), ``joint_states``, ``hoof_contacts``, ``ground_truth/odom`` (frame ``map``,
-child ``base_link``: the ball centre with the body heading) and ``ground_truth/state``
-(ballbot_msgs/BallbotState, the true state, frame ``map``, for evaluation only) and
-``hw_sim/reset_marker`` (sensor_msgs/TimeReference: ``time_ref`` = the stamp of the first
-tick after the latest ``hw_sim/reset``, 0 before any; the state estimator re-anchors odom
-at that tick);
+``imu_link``), ``joint_states``, ``hoof_contacts`` (with ``reset_stamp`` = the stamp of the first tick
+after the latest ``hw_sim/reset``, 0 before any; the state estimator re-anchors odom at
+that tick), ``ground_truth/odom`` (frame ``map``, child ``base_link``: the ball centre
+with the body heading) and ``ground_truth/state`` (ballbot_msgs/BallbotState, the true
+state, frame ``map``, for evaluation only);
 ``scan`` at ``laser.rate`` (frame ``laser``); ``hw_sim/status`` (``ok`` | ``watchdog`` |
 ``fallen``, transient-local) on change; ``diagnostics`` every ``diagnostics_period``
 simulated seconds and at once on errors. Subscribes ``ball_motor_cmd``, ``yaw_cmd``,
@@ -38,7 +37,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock as ClockMsg
-from sensor_msgs.msg import Imu, JointState, LaserScan, TimeReference
+from sensor_msgs.msg import Imu, JointState, LaserScan
 from std_msgs.msg import String
 
 from ballbot_common.node_params import declare_from_config
@@ -220,7 +219,6 @@ class HwSimNode(Node):
         self.pub_status = self.create_publisher(String, "hw_sim/status", LATCHED_QOS)
         # every tick: the stamp of the first tick after the latest reset (0: none), so the
         # estimator re-anchors at exactly that tick whatever order DDS delivers topics in
-        self.pub_reset_marker = self.create_publisher(TimeReference, "hw_sim/reset_marker", SENSOR_QOS)
         self.reset_stamp_ns = 0
         self.pub_diag = self.create_publisher(DiagnosticArray, "diagnostics", 10)
         # The push being applied (map frame, at the body), for bags and plots.
@@ -427,9 +425,6 @@ class HwSimNode(Node):
     def _publish_tick(self, republish: bool = False) -> None:
         sim, m = self.sim, self.sim.measurement
         stamp = ns_to_time(m.stamp_ns)
-        marker = TimeReference(time_ref=ns_to_time(self.reset_stamp_ns), source="hw_sim/reset")
-        marker.header.stamp = stamp
-        self.pub_reset_marker.publish(marker)
         imu = Imu()
         imu.header.stamp, imu.header.frame_id = stamp, "imu_link"
         q = m.imu.orientation
@@ -447,6 +442,7 @@ class HwSimNode(Node):
         hoofs = HoofContacts()
         hoofs.header.stamp = stamp
         hoofs.contact = [bool(c) for c in m.hoof_contact]
+        hoofs.reset_stamp = ns_to_time(self.reset_stamp_ns)
         self.pub_hoofs.publish(hoofs)
         js = JointState()
         js.header.stamp = stamp
