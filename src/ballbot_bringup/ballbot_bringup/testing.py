@@ -147,8 +147,9 @@ class GraphHarness:
 
     def start(self, package: str, executable: str, name: str | None = None,
               params: dict | None = None, remaps: dict | None = None,
-              args: list[str] | None = None):
-        """Start ``ros2 run package executable`` with parameters and remaps."""
+              args: list[str] | None = None, env: dict | None = None):
+        """Start ``ros2 run package executable`` with parameters, remaps and extra
+        environment variables."""
         from .ament import find_executable
         argv = [str(find_executable(package, executable)), *(args or [])]
         ros_args = []
@@ -158,7 +159,7 @@ class GraphHarness:
             ros_args += ["-r", f"{src}:={dst}"]
         if ros_args:
             argv += ["--ros-args", *ros_args]
-        return self.group.start(name or executable, argv)
+        return self.group.start(name or executable, argv, env=env)
 
     def start_command(self, name: str, argv: list[str]):
         return self.group.start(name, argv)

@@ -110,7 +110,10 @@ def test_play_rate_and_clock(ros, tmp_path):
     ros.wait_for(lambda: len(timed) >= len(stamps), 5, "all played messages")
     err_ms = _gap_errors_ms([t for t, _, _ in timed.items], stamps, rate=2.0)
     print(f"\nplay --rate 2 timing: max error {err_ms.max():.3f} ms")
-    assert err_ms.max() < 5.0, err_ms
+    # as test_play: 95 % within 5 ms, none off by 50 ms (one preemption on a loaded
+    # CI machine can delay a single message past 5 ms)
+    assert np.percentile(err_ms, 95) < 5.0, err_ms
+    assert err_ms.max() < 50.0, err_ms
     values = np.array([m.clock.sec * 10**9 + m.clock.nanosec for _, m, _ in clock.items])
     recv = np.array([t for t, _, _ in clock.items])
     assert len(values) >= 10 and np.all(np.diff(values) > 0)

@@ -201,6 +201,16 @@ def test_replayed_inputs_reproduce_real_balance_controller(graph, ros, tmp_path)
     _wait_output(graph, "recorder", "bag record: writing", 20)
     ctl = graph.start("ballbot_control", "balance_controller", params=params)
     _wait_output(graph, "recorder", "recording /ball_motor_cmd", 30)
+    # the controller's command writer must have discovered the recorder before the
+    # first input, or DDS drops its first commands (seen on a loaded CI machine): wait
+    # until this process sees both ends, then give the pair a moment to match
+    probe = ros.node("replay_probe")
+    ros.wait_for(lambda: any(i.node_name == "balance_controller" for i in
+                             probe.get_publishers_info_by_topic("/ball_motor_cmd"))
+                 and any(i.node_name == "ballbot_recorder" for i in
+                         probe.get_subscriptions_info_by_topic("/ball_motor_cmd")),
+                 30, "balance_controller's commands and the recorder on the graph")
+    time.sleep(1.0)
     _play(ros, inputs, lambda p: all(pub.get_subscription_count() >= 2
                                      for pub in p.publishers.values()) and
           all(f"recording {t}" in graph.output("recorder") for t in INPUTS))
