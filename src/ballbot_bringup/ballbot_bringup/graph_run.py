@@ -25,11 +25,9 @@ from pathlib import Path
 import numpy as np
 
 from . import graph
-from .launcher import composed_argv, node_argv
+from .launcher import node_argv, process_argvs
 
 CONTROLLERS = graph.CONTROLLERS
-#: the executable that runs the five CONTROLLERS in one process (``stack=True``)
-STACK = ("ballbot_control", "control_stack")
 
 
 def _physics_rate(rate: float) -> int:
@@ -47,9 +45,10 @@ def graph_run_processes(rate: float = 200.0, lockstep: bool = True,
     (hw_sim last). ``hw_params``: hw_sim overrides; ``node_params``: {executable:
     overrides}. Overrides are typed like the launcher's; undeclared ones are refused."""
     description = "sim_arms" if arms else "sim"
+    # stack=True is the description's compose:=true: the five controllers in one host
     specs, _ = graph.describe(description, {
         "rate": repr(float(rate)), "lockstep": "true" if lockstep else "false",
-        "legs_down": "true" if legs_down else "false"})
+        "legs_down": "true" if legs_down else "false", "compose": "true" if stack else "false"})
     node_params = node_params or {}
     by_name = {}
     for spec in specs:
@@ -68,11 +67,9 @@ def graph_run_processes(rate: float = 200.0, lockstep: bool = True,
     unknown = [n for n in wanted if n not in by_name]
     if unknown:
         raise ValueError(f"not nodes of the {description} description: {unknown}")
-    processes = []
     if stack:
-        processes.append((STACK[1], composed_argv(*STACK, [by_name[n] for n in CONTROLLERS])))
-        wanted = [n for n in wanted if n not in CONTROLLERS]
-    processes += [(name, node_argv(by_name[name])) for name in wanted]
+        wanted = list(dict.fromkeys(list(CONTROLLERS) + wanted))   # the host runs all five
+    processes = process_argvs([by_name[name] for name in wanted])
     processes.append(("hw_sim", node_argv(by_name["hw_sim"])))
     return processes
 
@@ -98,8 +95,6 @@ class Records:
     est: list = field(default_factory=list)
     status: list = field(default_factory=list)     # (t, status)
     modes: list = field(default_factory=list)      # (t, mode)
-    truth_arrivals: list = field(default_factory=list)   # (stamp_ns, wall s) with timing on
-    cmd_arrivals: list = field(default_factory=list)     # ball_motor_cmd (stamp_ns, wall s)
     diagnostics: dict = field(default_factory=dict)
 
     def arrays(self, t0=-math.inf, t1=math.inf, source="truth"):
@@ -119,7 +114,7 @@ class GraphRun:
                  legs_down: bool = False, arms: bool = False, seed: int = 0,
                  hw_params: dict | None = None, node_params: dict | None = None,
                  controllers=CONTROLLERS, log_dir: Path | None = None, echo=None,
-                 timing: bool = False, stack: bool = False, planner: bool = False,
+                 stack: bool = False, planner: bool = False,
                  record_states: bool = True):
         import rclpy
         from ballbot_common.executor import make_executor
@@ -135,7 +130,6 @@ class GraphRun:
         rclpy.init(context=self.context)
         self.node = rclpy.create_node("control_scenario_observer", context=self.context)
         self.rec = Records()
-        self.timing = timing
         # record_states=False: the observer follows time on clock instead of recording
         # ground truth and estimate every tick (a benchmark's observer must cost the
         # graph as little as possible: each subscriber is one more delivery per tick)
@@ -180,9 +174,6 @@ class GraphRun:
 
         def on_truth(m):
             s = sample(m)
-            if self.timing:
-                self.rec.truth_arrivals.append((m.header.stamp.sec * 10**9 + m.header.stamp.nanosec,
-                                                time.monotonic()))
             with self._lock:
                 self.rec.truth.append(s)
                 self.latest_t = s.t
@@ -214,13 +205,6 @@ class GraphRun:
             def on_clock(m):
                 self.latest_t = m.clock.sec + m.clock.nanosec * 1e-9
             n.create_subscription(Clock, "clock", on_clock, rel)
-        if self.timing:
-            from ballbot_msgs.msg import BallMotorCommand
-
-            def on_cmd(m):
-                self.rec.cmd_arrivals.append((m.header.stamp.sec * 10**9 + m.header.stamp.nanosec,
-                                              time.monotonic()))
-            n.create_subscription(BallMotorCommand, "ball_motor_cmd", on_cmd, rel)
         n.create_subscription(String, "hw_sim/status", on_status, latched)
         n.create_subscription(String, "mode", on_mode, latched)
         n.create_subscription(DiagnosticArray, "diagnostics", on_diag, 50)

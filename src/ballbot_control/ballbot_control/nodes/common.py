@@ -2,7 +2,6 @@
 from __future__ import annotations
 
 import math
-import time
 
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -10,6 +9,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy)
 
 from ballbot_common.node_params import declare_from_config
+from ballbot_common.discovery import publisher_count_cache  # noqa: F401
 from ballbot_common.node_main import run  # noqa: F401  (the nodes' main())
 from ballbot_common.publication_counter import count_publications  # noqa: F401
 
@@ -102,17 +102,3 @@ class Diagnostics:
         msg.header.stamp = self.node.get_clock().now().to_msg()
         msg.status.append(status)
         self.pub.publish(msg)
-
-
-def publisher_count_cache(node, topic: str, every: float = 1.0):
-    """A callable returning whether ``topic`` has publishers (re-queried every ``every`` s)."""
-    state = {"t": -1e9, "value": True}
-
-    def has_publishers() -> bool:
-        now = time.monotonic()
-        if now - state["t"] >= every:
-            state["t"] = now
-            state["value"] = node.count_publishers(topic) > 0
-        return state["value"]
-
-    return has_publishers

@@ -71,7 +71,6 @@ class StateEstimatorNode(Node):
         self.sub_hoof = self.create_subscription(HoofContacts, "hoof_contacts", self._on_hoofs, CONTROL_QOS)
         self.create_subscription(String, "mode", self._on_mode, LATCHED_QOS)
         self.create_subscription(String, "hw_sim/status", self._on_status, LATCHED_QOS)
-        self.has_imu = publisher_count_cache(self, self.sub_imu.topic_name)
         self.has_hoofs = publisher_count_cache(self, self.sub_hoof.topic_name)
         self.poll = steady_timer(self, max(p["sync_timeout"] / 2, 0.001), self._poll)
         self.diag = Diagnostics(self, self.stats, p["diagnostics_period"],

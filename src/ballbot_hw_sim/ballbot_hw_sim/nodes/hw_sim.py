@@ -41,6 +41,7 @@ from sensor_msgs.msg import Imu, JointState, LaserScan
 from std_msgs.msg import String
 
 from ballbot_common.node_params import declare_from_config
+from ballbot_common.discovery import publisher_count_cache
 from ballbot_common.node_main import run
 from ballbot_common.publication_counter import count_publications, has_audience
 
@@ -233,10 +234,13 @@ class HwSimNode(Node):
             "arm_cmd": self.create_subscription(ArmCommand, "arm_cmd", self._on_arms, SENSOR_QOS),
         }
         self.last_stamp = {t: -1 for t in COMMAND_TOPICS}
-        self.publisher_cache: dict[str, tuple[float, bool]] = {}
         # lockstep: commands applied one period late, by stamp -> (message, apply)
         self.lagged: dict[str, dict] = ({t: {} for t in p["lockstep_lag_topics"]}
                                         if self.lockstep else {})
+        # asked per command message: a cached graph query (0.2 s: a controller that
+        # appears is waited for soon)
+        self.has_publishers = {t: publisher_count_cache(self, sub.topic_name, every=0.2)
+                               for t, sub in self.subs.items()}
         self.create_service(ApplyDisturbance, "hw_sim/apply_disturbance", self._srv_disturbance)
         self.create_service(ResetSimulation, "hw_sim/reset", self._srv_reset)
         self.create_service(SetObstacles, "hw_sim/set_obstacles", self._srv_obstacles)
@@ -324,16 +328,6 @@ class HwSimNode(Node):
                                                                          list(m.effort)))
 
     # -- time ---------------------------------------------------------------------------
-    def _has_publishers(self, topic: str) -> bool:
-        """Whether ``topic`` has a publisher, re-queried at most every 0.2 wall s (a graph
-        query costs more than a whole control period's messages)."""
-        now = time.monotonic()
-        cached = self.publisher_cache.get(topic)
-        if cached is None or now - cached[0] > 0.2:
-            cached = (now, self.count_publishers(self.subs[topic].topic_name) > 0)
-            self.publisher_cache[topic] = cached
-        return cached[1]
-
     def _ready(self, lag: bool = True) -> bool:
         """Every lockstep topic with a publisher has answered this tick (a lagged topic:
         the previous tick, unless ``lag`` is False as at the start, where every
@@ -343,14 +337,14 @@ class HwSimNode(Node):
             needed = stamp - self.sim.control_period_ns if lag and topic in self.lagged else stamp
             if self.last_stamp[topic] >= needed:
                 continue
-            if self._has_publishers(topic):
+            if self.has_publishers[topic]():
                 return False
         return True
 
     def _try_advance(self) -> None:
         now = time.monotonic()
         if not self.started:
-            all_there = all(self._has_publishers(t) for t in self.lockstep_topics)
+            all_there = all(self.has_publishers[t]() for t in self.lockstep_topics)
             if not (all_there and self._ready(lag=False)) and now - self.created < self.p["lockstep_start_timeout"]:
                 if now - self.last_republish > 0.1:
                     self.last_republish = now
@@ -361,7 +355,7 @@ class HwSimNode(Node):
             self.pace_anchor = (now, self.sim.control_tick)
             self.get_logger().info(
                 f"lockstep: starting after {now - self.created:.2f} s; lockstep topics with "
-                f"publishers: {[t for t in self.lockstep_topics if self._has_publishers(t)]}")
+                f"publishers: {[t for t in self.lockstep_topics if self.has_publishers[t]()]}")
         pace = self.p["lockstep_pace"]
         if pace > 0.0:
             anchor_wall, anchor_tick = self.pace_anchor
@@ -374,7 +368,7 @@ class HwSimNode(Node):
         elif now - self.wait_start > self.p["lockstep_timeout"]:
             self.counts["lockstep_timeouts"] += 1
             missing = [t for t in self.lockstep_topics
-                       if self.last_stamp[t] < self.sim.stamp_ns and self._has_publishers(t)]
+                       if self.last_stamp[t] < self.sim.stamp_ns and self.has_publishers[t]()]
             self.window["warn"].append(f"lockstep: no {missing} for tick {self.sim.control_tick} "
                                        f"within {self.p['lockstep_timeout']} s; went on")
             self._advance()
