@@ -1,9 +1,9 @@
 """A single-threaded rclpy executor with a small per-message overhead.
 
 rclpy's ``SingleThreadedExecutor`` rebuilds its wait set, enters a context manager per
-handle and wraps every callback in a ``Task`` on every ``spin_once``; on this project's
-2-core target that is about 170 us per message even with nothing else to do, which is
-most of a 200-500 Hz control graph's CPU. ``LeanExecutor`` keeps the same semantics for
+handle and wraps every callback in a ``Task`` on every ``spin_once``: on this project's
+2-core target that is most of a 200-500 Hz control graph's CPU (``./ballbot bench
+executor``: a message taken in 111 us against 24 us here). ``LeanExecutor`` keeps the same semantics for
 what our nodes use and does one wait per batch of ready entities:
 
 * subscriptions (one message each per wait, as the stock executor), timers (ROS, sim or steady clock),
