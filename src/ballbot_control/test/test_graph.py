@@ -153,10 +153,11 @@ def test_reset_re_anchors_odom_at_the_first_tick_after_it(graph, ros):
 
     obs = _observer(ros, "observer")
     truth, est, markers = {}, {}, []
+    # (the callbacks hold these containers, not the names: copies are taken below)
     obs.create_subscription(BallbotState, "ground_truth/state",
-                            lambda m: truth.setdefault(_ns(m), m), RELIABLE)
+                            lambda m, d=truth: d.setdefault(_ns(m), m), RELIABLE)
     est_sub = obs.create_subscription(BallbotState, "ballbot_state",
-                                      lambda m: est.setdefault(_ns(m), m), RELIABLE)
+                                      lambda m, d=est: d.setdefault(_ns(m), m), RELIABLE)
     obs.create_subscription(HoofContacts, "hoof_contacts", markers.append, RELIABLE)
     mode_cli = obs.create_client(SetMode, "set_mode")
     reset_cli = obs.create_client(ResetSimulation, "hw_sim/reset")
@@ -203,6 +204,8 @@ def test_reset_re_anchors_odom_at_the_first_tick_after_it(graph, ros):
     finally:
         stop.set()
         driver.join(timeout=2)
+    # the graph runs on and the observer keeps adding: look at copies (one C call each)
+    truth, est, markers = dict(truth), dict(est), list(markers)
     # the first tick after the reset, as hw_sim names it, is where the estimator restarted
     first = max(_ns_time(m.reset_stamp) for m in markers)
     P = 5_000_000
