@@ -1,23 +1,28 @@
 """Benchmark of the control graph (``./ballbot bench control``).
 
 hw_sim + state_estimator + balance_controller + outer_loop + yaw_controller +
-leg_controller balancing in place (seeded IMU noise on), in two deployments with the
+leg_controller balancing in place (seeded IMU noise on), in three deployments with the
 same nodes, topics and parameters:
 
 * ``graph``: every node its own process (the reference graph of the launch files);
 * ``stack``: the five balancing nodes composed in one ``control_stack`` process (one
-  executor; hw_sim stays a process), as a component container would run them.
+  executor, messages between them in-process; hw_sim stays a process);
+* ``container``: hw_sim and the five controllers in one ``container`` process
+  (``compose:=all``: the ros2_control layout, every message of a control period
+  delivered in-process).
 
 Measured for each:
 
 * lockstep at 200 Hz and at 500 Hz: simulated seconds per wall second, the median of
   three runs (``*.lockstep_200hz.realtime_factor``, target 3x on 2 cores);
-* real-time mode at 500 Hz (and 200 Hz): the fraction of control periods that hw_sim
-  integrated without the ball command answering that period's sensors
+* real-time mode at 500 Hz (and 200 Hz), the median of three runs: the fraction of
+  control periods that hw_sim integrated without the ball command answering that
+  period's sensors
   (``*.realtime_500hz.missed_fraction``, target < 1 %; counted by hw_sim itself, the
   point of use, as diagnostics ``ball_cmd_late`` / ``ball_cmd_periods``), the p99 loop
   jitter of balance_controller (|wall interval between its steps - period|, from its
-  own diagnostics), and whether the robot stayed up.
+  own diagnostics), the p99 round trip sensors -> ball command (hw_sim's diagnostics),
+  and whether the robot stayed up.
 
 The observer follows time on ``clock`` only (``GraphRun(record_states=False)``), so it
 adds as little as possible to the graph it measures. ``quick=True`` runs 1.5 simulated /
@@ -31,8 +36,12 @@ import time
 from ballbot_bringup.graph_run import GraphRun
 
 
-def _lockstep(rate: float, sim_seconds: float, stack: bool) -> dict:
-    with GraphRun(rate=rate, lockstep=True, legs_down=False, stack=stack,
+#: deployment name -> the description's compose option
+DEPLOYMENTS = {"graph": "false", "stack": "true", "container": "all"}
+
+
+def _lockstep(rate: float, sim_seconds: float, compose: str) -> dict:
+    with GraphRun(rate=rate, lockstep=True, legs_down=False, compose=compose,
                   record_states=False) as g:
         g.wait_started()
         g.advance(1.0)
@@ -48,8 +57,8 @@ def _diag_int(g, name: str, key: str) -> int:
     return int(g.rec.diagnostics.get(name, {}).get(key, 0))
 
 
-def _realtime(rate: float, wall_seconds: float, stack: bool) -> dict:
-    with GraphRun(rate=rate, lockstep=False, legs_down=False, stack=stack,
+def _realtime(rate: float, wall_seconds: float, compose: str) -> dict:
+    with GraphRun(rate=rate, lockstep=False, legs_down=False, compose=compose,
                   record_states=False) as g:
         g.wait_started()
         g.advance(g.now() + 1.0)
@@ -65,6 +74,7 @@ def _realtime(rate: float, wall_seconds: float, stack: bool) -> dict:
         fallen = g.latest_status == "fallen"
     return {"missed": late / periods if periods else float("nan"), "periods": periods,
             "jitter_p99_ms": float(balance.get("jitter_p99_ms", "nan")),
+            "latency_p99_ms": float(timing.get("ball_cmd_latency_p99_ms", "nan")),
             "rtf": float(timing.get("achieved_real_time_factor", "nan")), "fallen": fallen}
 
 
@@ -74,9 +84,9 @@ def run(quick: bool = False) -> list[dict]:
     wall_s = 3.0 if quick else 15.0
     repeats = 1 if quick else 3     # the factor varies by +-20 % from run to run here
     out = []
-    for deployment, stack in (("graph", False), ("stack", True)):
+    for deployment, compose in DEPLOYMENTS.items():
         for rate in (200.0, 500.0):
-            runs = [_lockstep(rate, sim_s, stack) for _ in range(repeats)]
+            runs = [_lockstep(rate, sim_s, compose) for _ in range(repeats)]
             factors = sorted(r["factor"] for r in runs)
             fell = any(r["fallen"] for r in runs)
             out.append({"metric": f"{deployment}.lockstep_{int(rate)}hz.realtime_factor",
@@ -85,16 +95,25 @@ def run(quick: bool = False) -> list[dict]:
                         "note": f"median of {repeats} runs of {sim_s} simulated s balancing "
                                 f"(range {factors[0]:.2f}-{factors[-1]:.2f})" + (", FELL" if fell else "")})
         for rate in (500.0, 200.0):
-            r = _realtime(rate, wall_s, stack)
+            runs = sorted((_realtime(rate, wall_s, compose) for _ in range(repeats)),
+                          key=lambda r: r["missed"])
+            r = runs[len(runs) // 2]
             hz = int(rate)
-            note = (f"{r['periods']} periods over {wall_s} wall s, hw_sim at {r['rtf']:.2f}x real time"
-                    + (", FELL" if r["fallen"] else ""))
+            fell = sum(x["fallen"] for x in runs)
+            note = (f"median of {repeats} runs of {r['periods']} periods over {wall_s} wall s "
+                    f"(range {runs[0]['missed']:.4f}-{runs[-1]['missed']:.4f}), hw_sim at "
+                    f"{r['rtf']:.2f}x real time" + (f", FELL in {fell} of {repeats}" if fell else ""))
             out.append({"metric": f"{deployment}.realtime_{hz}hz.missed_fraction", "value": r["missed"],
                         "unit": "1", "target": 0.01 if rate == 500.0 else None, "better": "lower",
                         "note": note})
             out.append({"metric": f"{deployment}.realtime_{hz}hz.jitter_p99_ms",
                         "value": r["jitter_p99_ms"], "unit": "ms", "target": None, "better": "lower",
-                        "note": "p99 |interval between balance_controller steps - period| (its diagnostics)"})
+                        "note": "p99 |interval between balance_controller steps - period| (its "
+                                "diagnostics), of the median run"})
+            out.append({"metric": f"{deployment}.realtime_{hz}hz.ball_cmd_latency_p99_ms",
+                        "value": r["latency_p99_ms"], "unit": "ms", "target": None, "better": "lower",
+                        "note": "p99 wall time from hw_sim sending a tick's sensors to receiving its "
+                                "ball command (hw_sim diagnostics, last period), of the median run"})
     return out
 
 

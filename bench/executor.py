@@ -7,9 +7,17 @@ time per call is the executor's own bookkeeping (gathering entities, building an
 filling the wait set, the rmw wait), which every message of a node pays once. Then one
 message per call is published to the node's own subscription and taken, so the figure
 includes a take and a callback. Both in one process, on this machine's cores.
+
+The same message delivered in-process (``ballbot_common.intra_process``, what composed
+nodes use: ``compose:=true``/``all``) is timed the same way; and, for comparison, the
+cost of a message between two processes (a subscriber process started from this file
+with ``--subscriber``, a LeanExecutor; 500 messages/s, one at a time): the publisher's
+wall time per ``publish()`` and the subscriber's CPU time per message received.
 """
 from __future__ import annotations
 
+import subprocess
+import sys
 import time
 
 
@@ -59,9 +67,114 @@ def run(quick: bool = False) -> list[dict]:
             node.destroy_node()
     finally:
         rclpy.try_shutdown(context=context)
+    out.append(_intra_process(n))
+    out += _cross_process(200 if quick else 2000)
     return out
 
 
+def _intra_process(n: int) -> dict:
+    import rclpy
+    from std_msgs.msg import Int32
+
+    from ballbot_common import intra_process
+    from ballbot_common.executor import LeanExecutor
+
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    intra_process.enable(context)
+    try:
+        a = rclpy.create_node("bench_intra_pub", context=context, start_parameter_services=False)
+        b = rclpy.create_node("bench_intra_sub", context=context, start_parameter_services=False)
+        intra_process.attach(a)
+        intra_process.attach(b)
+        got = []
+        b.create_subscription(Int32, "bench_intra", got.append, 10)
+        pub = a.create_publisher(Int32, "bench_intra", 10)
+        ex = LeanExecutor(context=context)
+        ex.add_node(a)
+        ex.add_node(b)
+        busy = _per_call_us(ex, n, lambda: pub.publish(Int32(data=1)))
+        ex.shutdown()
+        a.destroy_node()
+        b.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)
+    return {"metric": "executor.lean.intra_process_message_us", "value": busy, "unit": "us",
+            "target": None, "better": "lower",
+            "note": f"publish to a node of the same process + spin_once(0) delivering it in-process ({len(got)} delivered)"}
+
+
+TOPIC = "bench_cross_process"
+
+
+def _cross_process(n: int) -> list[dict]:
+    import rclpy
+    from std_msgs.msg import Int32
+
+    sub = subprocess.Popen([sys.executable, __file__, "--subscriber", str(n)],
+                           stdout=subprocess.PIPE, text=True)
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    try:
+        node = rclpy.create_node("bench_cross_pub", context=context, start_parameter_services=False)
+        pub = node.create_publisher(Int32, TOPIC, 10)
+        deadline = time.monotonic() + 30
+        while pub.get_subscription_count() == 0:
+            if time.monotonic() > deadline:
+                raise RuntimeError("the subscriber process was not discovered within 30 s")
+            time.sleep(0.01)
+        time.sleep(0.5)
+        spent = 0.0
+        for i in range(n):
+            t0 = time.perf_counter()
+            pub.publish(Int32(data=i))
+            spent += time.perf_counter() - t0
+            time.sleep(0.002)
+        out, _ = sub.communicate(timeout=60)
+        node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=context)
+        if sub.poll() is None:
+            sub.kill()
+    received, cpu_us = out.split()
+    return [{"metric": "dds.cross_process.publish_us", "value": spent / n * 1e6, "unit": "us",
+             "target": None, "better": "lower",
+             "note": "wall time of publish() of an Int32 to one subscriber in another process"},
+            {"metric": "dds.cross_process.receive_cpu_us", "value": float(cpu_us), "unit": "us",
+             "target": None, "better": "lower",
+             "note": f"the subscriber process's CPU time per message ({received} of {n} received; "
+                     "its DDS threads included)"}]
+
+
+def _subscriber(n: int) -> None:
+    import rclpy
+    from std_msgs.msg import Int32
+
+    from ballbot_common.executor import LeanExecutor
+
+    rclpy.init()
+    node = rclpy.create_node("bench_cross_sub", start_parameter_services=False)
+    got = [0, 0.0]
+
+    def on_msg(_):
+        if got[0] == 0:
+            got[1] = time.process_time()      # from the first message on
+        got[0] += 1
+    node.create_subscription(Int32, TOPIC, on_msg, 10)
+    ex = LeanExecutor()
+    ex.add_node(node)
+    deadline = time.monotonic() + 60
+    while got[0] < n and time.monotonic() < deadline:
+        ex.spin_once(timeout_sec=0.1)
+    cpu = (time.process_time() - got[1]) / max(got[0] - 1, 1) * 1e6
+    print(got[0], cpu, flush=True)
+    node.destroy_node()
+    rclpy.try_shutdown()
+
+
 if __name__ == "__main__":
-    for rec in run(quick=True):
-        print(rec)
+    if sys.argv[1:2] == ["--subscriber"]:
+        _subscriber(int(sys.argv[2]))
+    else:
+        for rec in run(quick=True):
+            print(rec)

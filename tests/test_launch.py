@@ -75,18 +75,17 @@ def test_sigterm_stops_everything():
             proc.kill()
 
 
-def test_compose_hosts_the_balancing_nodes_in_one_process():
-    """compose:=true: one control_stack process in place of the five controllers, and
-    still every node of the description on the ROS graph, balancing (time runs in
-    lockstep only if every controller answers)."""
-    specs = graph.describe("sim", {"compose": "true"})[0]
-    hosted = {s.executable for s in specs if s.host}
-    assert hosted == set(graph.CONTROLLERS)
-    proc = start_launch("compose:=true", "lockstep:=true", "legs_down:=false")
+def _assert_composed_launch(option: str, host: str, hosted: set) -> None:
+    """compose:=OPTION: ``host`` runs the ``hosted`` nodes in one process; the launcher
+    still sees every node of the description on the ROS graph (time runs in lockstep
+    only if every controller answers) and stops them all cleanly."""
+    specs = graph.describe("sim", {"compose": option})[0]
+    assert {s.executable for s in specs if s.host} == hosted
+    proc = start_launch(f"compose:={option}", "lockstep:=true", "legs_down:=false")
     try:
         wait_for_line(proc, "nodes up", timeout=90)
         running = sorted(our_node_processes().values())
-        assert running == sorted({s.executable for s in specs if not s.host} | {graph.CONTROL_HOST})
+        assert running == sorted({s.executable for s in specs if not s.host} | {host})
         proc.send_signal(signal.SIGTERM)
         assert proc.wait(timeout=30) == 0
         time.sleep(0.2)
@@ -94,6 +93,14 @@ def test_compose_hosts_the_balancing_nodes_in_one_process():
     finally:
         if proc.poll() is None:
             proc.kill()
+
+
+def test_compose_hosts_the_balancing_nodes_in_one_process():
+    _assert_composed_launch("true", graph.CONTROL_HOST, set(graph.CONTROLLERS))
+
+
+def test_compose_all_runs_hw_sim_and_the_controllers_in_one_container():
+    _assert_composed_launch("all", graph.CONTAINER[1], {"hw_sim", *graph.CONTROLLERS})
 
 
 def test_dead_node_is_named_and_fails_the_launch():

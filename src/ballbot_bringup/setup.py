@@ -7,6 +7,8 @@ PACKAGE = "ballbot_bringup"
 
 #: Executables (node name = executable name), added as each node is implemented.
 NODES = {
+    # several nodes in one process, messages between them in-process (compose:=all)
+    "container": "ballbot_bringup.container:main",
 }
 
 setup(

@@ -22,9 +22,11 @@ class NodeSpec:
     executable: str
     params: dict[str, Any] = field(default_factory=dict)
     remaps: dict[str, str] = field(default_factory=dict)
-    #: "" = the node runs as its own executable; else the executable (of the same
-    #: package) that hosts it with others in one process (``control_stack``)
+    #: "" = the node runs as its own executable; else the executable that hosts it
+    #: with others in one process (``control_stack``, ``container``) ...
     host: str = ""
+    #: ... of this package ("" = the node's own package)
+    host_package: str = ""
 
     @property
     def name(self) -> str:
@@ -85,12 +87,23 @@ OPTIONS: dict[str, Option] = {
     "legs_down": Option("true", "start at rest on the legs (false: start balancing)", _bool),
     "record": Option("", "record every topic to this rosbag2 (MCAP) directory"),
     "compose": Option("false", "true: the five balancing controllers in one process "
-                      "(ballbot_control control_stack, one executor): the same nodes and "
-                      "topics with fewer inter-process hops per control period", _bool),
+                      "(ballbot_control control_stack); all: hw_sim and every controller "
+                      "in one process (ballbot_bringup container). One executor, the same "
+                      "nodes and topics, messages between them delivered in-process",
+                      lambda s: _compose(s)),
 }
 
 #: the executable that hosts the balancing controllers with compose:=true
 CONTROL_HOST = "control_stack"
+#: (package, executable) hosting hw_sim and the controllers with compose:=all
+CONTAINER = ("ballbot_bringup", "container")
+
+
+def _compose(text: str) -> str:
+    """compose:= false | true | all -> "" | "control" | "all"."""
+    if text.strip().lower() == "all":
+        return "all"
+    return "control" if _bool(text) else ""
 
 CONTROLLERS = ("state_estimator", "balance_controller", "outer_loop", "yaw_controller",
                "leg_controller")
@@ -113,17 +126,20 @@ def parse_options(pairs: dict[str, str]) -> dict[str, Any]:
 
 def _graph(model: str, arms: bool, options: dict[str, Any]) -> list[NodeSpec]:
     rate = options["rate"]
+    compose = options["compose"]
+    in_container = {"host": CONTAINER[1], "host_package": CONTAINER[0]} if compose == "all" else {}
     nodes = [
         NodeSpec("ballbot_hw_sim", "hw_sim", {
             "model": model, "map": options["map"], "lockstep": options["lockstep"],
-            "lockstep_pace": options["pace"], "control_rate": rate, "initial.legs_down": options["legs_down"]}),
+            "lockstep_pace": options["pace"], "control_rate": rate, "initial.legs_down": options["legs_down"]},
+            **in_container),
         NodeSpec("ballbot_hw_sim", "map_server", {"map": options["map"]}),
     ]
     controllers = CONTROLLERS + (("arm_controller",) if arms else ())
     for exe in controllers:
-        host = CONTROL_HOST if options["compose"] and exe in CONTROLLERS else ""
+        host = {"host": CONTROL_HOST} if compose == "control" and exe in CONTROLLERS else in_container
         nodes.append(NodeSpec("ballbot_control", exe, {"control_rate": rate, "model": model},
-                              host=host))
+                              **host))
     nodes.append(NodeSpec("ballbot_planner", "shape_planner", {}))
     return nodes
 
@@ -158,6 +174,15 @@ def param_text(value) -> str:
     return str(value)
 
 
+def host_command(specs: list[NodeSpec]) -> tuple[str, str, list[str]]:
+    """(package, executable, arguments before ``--ros-args``) of the process hosting
+    ``specs`` (one host's nodes, ``processes``): the container is told which nodes."""
+    first = specs[0]
+    package = first.host_package or first.package
+    names = [s.name for s in specs] if (package, first.host) == CONTAINER else []
+    return package, first.host, names
+
+
 def processes(nodes: list[NodeSpec]) -> list[tuple[str, list[NodeSpec]]]:
     """The processes of a description, in start order: (process name, its nodes). A node
     with a ``host`` shares one process (named after the host) with the other nodes of
@@ -180,7 +205,7 @@ def with_params(node: NodeSpec, params: dict[str, Any]) -> NodeSpec:
     :func:`describe` does (an int for an int parameter, a float for a float one; a
     parameter the node does not declare is refused)."""
     spec = NodeSpec(node.package, node.executable, {**node.params, **params},
-                    dict(node.remaps), node.host)
+                    dict(node.remaps), node.host, node.host_package)
     _coerce_to_declared(spec)
     return spec
 

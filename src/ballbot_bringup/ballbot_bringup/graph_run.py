@@ -39,16 +39,18 @@ def graph_run_processes(rate: float = 200.0, lockstep: bool = True,
                         model: str = "ballbot_3d", legs_down: bool = False,
                         arms: bool = False, seed: int = 0, hw_params: dict | None = None,
                         node_params: dict | None = None, controllers=CONTROLLERS,
-                        stack: bool = False, planner: bool = False
+                        compose: str = "false", planner: bool = False
                         ) -> list[tuple[str, list[str]]]:
     """(process name, argv) of the processes a :class:`GraphRun` starts, in start order
-    (hw_sim last). ``hw_params``: hw_sim overrides; ``node_params``: {executable:
-    overrides}. Overrides are typed like the launcher's; undeclared ones are refused."""
+    (hw_sim last, unless ``compose="all"`` hosts it with the controllers). ``compose``
+    is the description's option (false, true: the five controllers in one process, all:
+    hw_sim and the controllers in one). ``hw_params``: hw_sim overrides;
+    ``node_params``: {executable: overrides}. Overrides are typed like the launcher's;
+    undeclared ones are refused."""
     description = "sim_arms" if arms else "sim"
-    # stack=True is the description's compose:=true: the five controllers in one host
-    specs, _ = graph.describe(description, {
+    specs, options = graph.describe(description, {
         "rate": repr(float(rate)), "lockstep": "true" if lockstep else "false",
-        "legs_down": "true" if legs_down else "false", "compose": "true" if stack else "false"})
+        "legs_down": "true" if legs_down else "false", "compose": str(compose)})
     node_params = node_params or {}
     by_name = {}
     for spec in specs:
@@ -67,8 +69,10 @@ def graph_run_processes(rate: float = 200.0, lockstep: bool = True,
     unknown = [n for n in wanted if n not in by_name]
     if unknown:
         raise ValueError(f"not nodes of the {description} description: {unknown}")
-    if stack:
+    if options["compose"]:
         wanted = list(dict.fromkeys(list(CONTROLLERS) + wanted))   # the host runs all five
+    if by_name["hw_sim"].host:
+        return process_argvs([by_name["hw_sim"]] + [by_name[name] for name in wanted])
     processes = process_argvs([by_name[name] for name in wanted])
     processes.append(("hw_sim", node_argv(by_name["hw_sim"])))
     return processes
@@ -114,7 +118,7 @@ class GraphRun:
                  legs_down: bool = False, arms: bool = False, seed: int = 0,
                  hw_params: dict | None = None, node_params: dict | None = None,
                  controllers=CONTROLLERS, log_dir: Path | None = None, echo=None,
-                 stack: bool = False, planner: bool = False,
+                 compose: str = "false", planner: bool = False,
                  record_states: bool = True):
         import rclpy
         from ballbot_common.executor import make_executor
@@ -123,7 +127,7 @@ class GraphRun:
 
         # the command lines first: a bad override fails before anything starts
         processes = graph_run_processes(rate, lockstep, model, legs_down, arms, seed,
-                                        hw_params, node_params, controllers, stack, planner)
+                                        hw_params, node_params, controllers, compose, planner)
         self.rate = float(rate)
         self.group = ProcessGroup(log_dir=log_dir, echo=echo)
         self.context = rclpy.Context()

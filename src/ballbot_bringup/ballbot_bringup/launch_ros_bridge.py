@@ -36,9 +36,10 @@ def generate_for(name: str):
                 files = [f for s in hosted for f in defaults(s)]
                 overrides = [arg for s in hosted for key, value in s.params.items()
                              for arg in ("-p", f"{s.name}:{key}:={graph.param_text(value)}")]
-                actions.append(Node(package=spec.package, executable=spec.host,
-                                    parameters=files, ros_arguments=overrides,
-                                    output="screen"))
+                package, executable, names = graph.host_command(hosted)
+                actions.append(Node(package=package, executable=executable,
+                                    arguments=names, parameters=files,
+                                    ros_arguments=overrides, output="screen"))
                 continue
             actions.append(Node(package=spec.package, executable=spec.executable,
                                 name=spec.name, parameters=defaults(spec) + [spec.params],

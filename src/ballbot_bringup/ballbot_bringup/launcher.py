@@ -39,11 +39,13 @@ def node_argv(spec: graph.NodeSpec) -> list[str]:
     return argv
 
 
-def composed_argv(package: str, executable: str, specs: list[graph.NodeSpec]) -> list[str]:
+def composed_argv(specs: list[graph.NodeSpec]) -> list[str]:
     """The command line of one executable hosting several nodes (ballbot_control's
-    ``control_stack``): each node's params file, overrides and remaps addressed to it
-    by name (``-p node:key:=value``), so every node gets what ``node_argv`` gives it."""
-    argv = [str(find_executable(package, executable)), "--ros-args"]
+    ``control_stack``, ballbot_bringup's ``container``): each node's params file,
+    overrides and remaps addressed to it by name (``-p node:key:=value``), so every
+    node gets what ``node_argv`` gives it."""
+    package, executable, names = graph.host_command(specs)
+    argv = [str(find_executable(package, executable)), *names, "--ros-args"]
     for spec in specs:
         params_file = _params_file(spec)
         if params_file is not None:
@@ -61,7 +63,7 @@ def process_argvs(nodes: list[graph.NodeSpec]) -> list[tuple[str, list[str]]]:
     out = []
     for name, specs in graph.processes(nodes):
         if specs[0].host:
-            out.append((name, composed_argv(specs[0].package, specs[0].host, specs)))
+            out.append((name, composed_argv(specs)))
         else:
             out.append((name, node_argv(specs[0])))
     return out

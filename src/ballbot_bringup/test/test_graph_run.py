@@ -1,5 +1,5 @@
 """GraphRun's processes come from the launch description (ballbot_bringup.graph) and the
-launcher's command lines; one short run through the graph (stack=True) balances."""
+launcher's command lines; short runs through the composed graphs balance."""
 import pytest
 
 from ballbot_bringup import graph, launcher
@@ -49,7 +49,7 @@ def test_overrides_are_typed_and_checked():
 
 def test_stack_runs_the_five_controllers_in_one_process():
     procs = dict(graph_run_processes(
-        stack=True, arms=True, model="ballbot_3d_arms",
+        compose="true", arms=True, model="ballbot_3d_arms",
         node_params={"leg_controller": {"adjust_enabled": False}}))
     assert list(procs) == ["control_stack", "arm_controller", "hw_sim"]
     argv = procs["control_stack"]
@@ -62,12 +62,26 @@ def test_stack_runs_the_five_controllers_in_one_process():
     assert _params(argv, "leg_controller:")["adjust_enabled"] == "false"
 
 
+def test_container_hosts_hw_sim_and_every_controller():
+    """compose="all": one container process, told its nodes by name, each node's
+    parameters addressed to it (hw_sim makes the time: no sim time for it)."""
+    procs = dict(graph_run_processes(compose="all", arms=True, model="ballbot_3d_arms"))
+    assert list(procs) == ["container"]
+    argv = procs["container"]
+    assert argv[0].endswith("container")
+    names = argv[1:argv.index("--ros-args")]
+    assert names == ["hw_sim", *CONTROLLERS, "arm_controller"]
+    assert argv.count("--params-file") == len(names)
+    assert _params(argv, "hw_sim:")["use_sim_time"] == "false"
+    assert _params(argv, "arm_controller:")["model"] == "ballbot_3d_arms"
+
+
 @pytest.mark.graph
 @pytest.mark.slow
 def test_stack_graph_balances(tmp_path):
     from ballbot_bringup.graph_run import GraphRun
 
-    g = GraphRun(stack=True, log_dir=tmp_path / "logs")
+    g = GraphRun(compose="true", log_dir=tmp_path / "logs")
     try:
         g.wait_started()     # the observer sees the run from when it is discovered
         t0 = g.now()
@@ -80,3 +94,34 @@ def test_stack_graph_balances(tmp_path):
     finally:
         codes = g.close()
     assert codes == {"control_stack": 0, "hw_sim": 0}, codes
+
+
+@pytest.mark.graph
+@pytest.mark.slow
+def test_container_graph_balances_with_messages_delivered_in_process(tmp_path):
+    """compose="all": hw_sim and the controllers in one process balance in lockstep,
+    and the control period's messages went in-process (the container's count line);
+    the observer outside still gets ground truth and the estimate through DDS."""
+    from ballbot_bringup.graph_run import GraphRun
+
+    g = GraphRun(compose="all", log_dir=tmp_path / "logs")
+    try:
+        g.wait_started()
+        t0 = g.now()
+        g.advance(t0 + 1.0)
+        assert g.latest_status != "fallen"
+        a = g.rec.arrays(t0)
+        assert len(a["t"]) > 50 and max(abs(a["roll"]).max(), abs(a["pitch"]).max()) < 0.05
+        assert len(g.rec.arrays(t0, source="est")["t"]) > 50
+        ok, msg = g.set_mode("station_keep")
+        assert ok, msg
+    finally:
+        codes = g.close()
+    assert codes == {"container": 0}, codes
+    log = (tmp_path / "logs" / "container.log").read_text()
+    line = next(l for l in log.splitlines() if l.startswith("intra-process:"))
+    delivered, by_dds = int(line.split()[1]), int(line.split()[5])
+    # per tick in-process: 3 sensor messages, 3 motor commands, the outer loop's command
+    # (ballbot_state and ground truth go through DDS: the observer takes them), >200 ticks
+    assert delivered > 200 * 7, line
+    assert by_dds > 200 * 2, line

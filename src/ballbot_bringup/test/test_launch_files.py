@@ -92,6 +92,32 @@ def test_launch_file_composes_the_controllers(fake_launch):
         assert f"{c}:control_rate:=500.0" in pairs or f"{c}:control_rate:=500" in pairs
 
 
+def test_launch_file_runs_everything_in_one_container(fake_launch):
+    """compose:=all: one launch_ros Node runs ballbot_bringup's container, told its
+    nodes (hw_sim first) as arguments before --ros-args; map_server and the planner
+    stay processes of their own."""
+    description = load("sim_arms")
+    entities = description.args[0]
+    declared = {e.args[0]: e.kwargs["default_value"] for e in entities if "default_value" in e.kwargs}
+    nodes = entities[-1].kwargs["function"](dict(declared, compose="all"))
+    hosts = [n for n in nodes if n.kwargs.get("executable") == graph.CONTAINER[1]]
+    assert len(hosts) == 1 and hosts[0].kwargs["package"] == graph.CONTAINER[0]
+    hosted = ["hw_sim", *graph.CONTROLLERS, "arm_controller"]
+    assert hosts[0].kwargs["arguments"] == hosted
+    assert [Path(f).name for f in hosts[0].kwargs["parameters"]] == [f"{n}.yaml" for n in hosted]
+    assert "hw_sim:map:=lab" in hosts[0].kwargs["ros_arguments"]
+    others = [n.kwargs.get("executable") for n in nodes if n is not hosts[0] and "executable" in n.kwargs]
+    assert others == ["map_server", "shape_planner"]
+
+
+def test_compose_option_values():
+    assert graph.parse_options({"compose": "all"})["compose"] == "all"
+    assert graph.parse_options({"compose": "true"})["compose"] == "control"
+    assert graph.parse_options({})["compose"] == ""
+    with pytest.raises(ValueError, match="compose:=some"):
+        graph.parse_options({"compose": "some"})
+
+
 def test_processes_group_hosted_nodes_where_the_first_one_is():
     specs, _ = graph.describe("sim_arms", {"compose": "true"})
     procs = graph.processes(specs)

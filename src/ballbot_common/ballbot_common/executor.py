@@ -10,6 +10,12 @@ what our nodes use and does one wait per batch of ready entities:
   services, clients (their futures), guard conditions, and QoS event handlers;
 * callbacks run in the spinning thread, one at a time (so every callback group behaves
   as mutually exclusive, which is what a single-threaded executor gives anyway);
+* of what one wait found ready, guard conditions run first, then timers, subscriptions,
+  clients, services (rclpy: timers first). Composed nodes' in-process messages
+  (``intra_process``) are delivered from a guard condition, so a driver's timer that
+  falls due while a control period's messages are still being handed over runs after
+  them, not in the middle of that period's chain; and after each batch up to
+  ``INLINE_DRAIN_ROUNDS`` rounds of in-process deliveries run without waiting again;
 * whatever needs rclpy's task machinery -- coroutine callbacks, futures' done
   callbacks, tasks made with ``create_task``, and nodes holding other waitables such as
   action servers and clients -- is handed to the stock ``SingleThreadedExecutor``
@@ -40,9 +46,15 @@ from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.subscription import Subscription
 from rclpy.utilities import timeout_sec_to_nsec
 
+from . import intra_process as _intra
+
 __all__ = ["LeanExecutor", "StockExecutor", "make_executor"]
 
 EXECUTOR_ENV = "BALLBOT_EXECUTOR"
+#: rounds of in-process deliveries (ballbot_common.intra_process) run after a batch of
+#: callbacks before the next wait: one control period's chain of hops, while DDS
+#: messages and timers still get their turn at least this often
+INLINE_DRAIN_ROUNDS = 4
 #: wall s between polls of the QoS event handlers (LeanExecutor)
 EVENT_POLL_PERIOD = 0.1
 
@@ -199,15 +211,15 @@ class LeanExecutor(_Stoppable, SingleThreadedExecutor):
         events_ready = [e for e in events if e.is_ready(ws)]
 
         try:
+            for g in ents.guards:
+                if g.handle.pointer in guards_ready and g.callback is not None:
+                    self._finish(g.callback())
             for t in ents.timers:
                 if t.handle.pointer in timers_ready and t.handle.is_timer_ready():
                     self._run_timer(t)
             for s in ents.subs:
                 if s.handle.pointer in subs_ready:
                     self._run_subscription(s)
-            for g in ents.guards:
-                if g.handle.pointer in guards_ready and g.callback is not None:
-                    self._finish(g.callback())
             for c in ents.clients:
                 if c.handle.pointer in clients_ready:
                     self._run_client(c)
@@ -216,6 +228,14 @@ class LeanExecutor(_Stoppable, SingleThreadedExecutor):
                     self._run_service(s)
             for e in events_ready:
                 self._finish(e.execute(e.take_data()))
+            bus = _intra.bus_of(self._context)
+            if bus is not None:
+                # in-process deliveries need no wait: hand them over now, a few hops
+                # (sensors -> estimator -> controllers -> driver) before waiting again
+                for _ in range(INLINE_DRAIN_ROUNDS):
+                    if not bus.pending():
+                        break
+                    bus.drain()
         except InvalidHandle:
             # destroyed by a callback of this very batch: the rest is gone with it
             self._wait_sets.clear()

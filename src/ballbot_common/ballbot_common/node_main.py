@@ -12,6 +12,11 @@ running callback), and then, in order:
 2. each node prints its ``ballbot-publication-counts`` line (``publication_counter``),
 3. the nodes are destroyed and rclpy is shut down; the process exits 0.
 
+With several nodes in one process (a composed host such as ``control_stack``) their
+messages to each other are delivered in-process (``intra_process``; ``intra_process``
+argument, default: on when there is more than one node, ``BALLBOT_INTRA_PROCESS=0``
+turns it off).
+
 A second SIGINT/SIGTERM while this runs ends the process at once (exit code
 128 + signal). An error the node raises for bad configuration (``user_errors``, e.g. a
 malformed map or parameter) ends the process with exit code 1 and a one-line message
@@ -19,6 +24,7 @@ instead of a traceback.
 """
 from __future__ import annotations
 
+import os
 import sys
 from typing import Callable, Iterable
 
@@ -29,10 +35,13 @@ from rclpy.signals import SignalHandlerOptions
 
 from .executor import make_executor
 from .graceful_stop import GracefulStop, wait_all_acked
+from . import intra_process as _intra
 from .node_params import ParameterError
 from .publication_counter import print_publication_counts
 
-__all__ = ["run", "ACK_TIMEOUT"]
+__all__ = ["run", "ACK_TIMEOUT", "INTRA_PROCESS_ENV"]
+
+INTRA_PROCESS_ENV = "BALLBOT_INTRA_PROCESS"
 
 #: s, the overall bound on waiting for acknowledgements after the executor stopped
 ACK_TIMEOUT = 1.0
@@ -48,15 +57,19 @@ def _ack_waiters(nodes):
 
 def run(factories: Callable | Iterable[Callable], args=None,
         user_errors: tuple[type[BaseException], ...] = (ParameterError,),
-        ack_timeout: float = ACK_TIMEOUT) -> None:
+        ack_timeout: float = ACK_TIMEOUT, intra_process: bool | None = None) -> None:
     """Run one node factory (or several, in one executor) until SIGINT/SIGTERM (or an
     external shutdown); exits the process with 1 on a ``user_errors`` exception."""
     if callable(factories):
         factories = [factories]
     factories = list(factories)
+    if intra_process is None:
+        intra_process = len(factories) > 1 and os.environ.get(INTRA_PROCESS_ENV, "1") != "0"
     stopper = GracefulStop(name=getattr(factories[0], "__name__", "node") if factories else "")
     stopper.install()               # before rclpy.init: a signal during start-up counts
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    if intra_process:
+        _intra.enable(rclpy.get_default_context())
     nodes = []
     code = 0
     try:
@@ -86,6 +99,11 @@ def run(factories: Callable | Iterable[Callable], args=None,
         finally:
             for node in nodes:
                 print_publication_counts(node)   # the executor has stopped: final counts
+            bus = _intra.bus_of(rclpy.get_default_context()) if intra_process else None
+            if bus is not None:
+                print(f"intra-process: {bus.delivered} messages delivered in-process, "
+                      f"{bus.sent_by_dds} through DDS", flush=True)
+            for node in nodes:
                 node.destroy_node()
             rclpy.try_shutdown()
             stopper.uninstall()

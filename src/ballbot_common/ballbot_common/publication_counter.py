@@ -70,9 +70,14 @@ def wait_for_subscriber(node, topic: str, subscriber: str, timeout: float = WAIT
 
 
 def count_publications(node) -> None:
-    """Wrap ``node.create_publisher``: publishers created from now on count publish()."""
+    """Wrap ``node.create_publisher``: publishers created from now on count publish().
+    In a process with intra-process delivery enabled (``intra_process.enable``, done by
+    ``node_main.run`` for several nodes in one process) the node is attached to it
+    first, so a publish counts whether it was delivered locally or through DDS."""
     if getattr(node, _ATTR, None) is not None:
         return
+    from .intra_process import attach      # rclpy-level; imported only with a node at hand
+    attach(node)
     counts = _Counts()
     create = node.create_publisher
     subscriber = os.environ.get(WAIT_ENV, "")

@@ -38,6 +38,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
+from ballbot_common.stamps import newest_at_or_before
+
 __all__ = ["Tick", "TickSync", "OutputCache"]
 
 #: companion messages kept per companion (a lag of a few ticks and some jitter)
@@ -56,7 +58,8 @@ class OutputCache:
     """The output messages of the last computed tick, for a trigger repeating its stamp.
 
     ``repeat(k)`` is the cached outputs when ``k`` is the stamp of the last ``store``
-    (the node publishes them again instead of stepping its controller), else ``None``.
+    (the node publishes them again instead of stepping its controller), else ``None``;
+    ``replay(k, publish)`` does that publishing.
     """
 
     def __init__(self):
@@ -71,6 +74,20 @@ class OutputCache:
     def store(self, stamp_ns: int, *outputs) -> None:
         self.stamp_ns = int(stamp_ns)
         self.outputs = tuple(outputs)
+
+    def replay(self, stamp_ns: int, *publish: Callable[[Any], None]) -> bool:
+        """If ``stamp_ns`` repeats the last stored tick: publish its outputs again (the
+        i-th with ``publish[i]``, or all with a single ``publish``; ``None`` outputs are
+        skipped) and return True; else do nothing and return False."""
+        outputs = self.repeat(stamp_ns)
+        if outputs is None:
+            return False
+        if len(publish) != 1 and len(publish) != len(outputs):
+            raise ValueError(f"{len(outputs)} cached outputs, {len(publish)} publish functions")
+        for i, msg in enumerate(outputs):
+            if msg is not None:
+                publish[0 if len(publish) == 1 else i](msg)
+        return True
 
 
 class TickSync:
@@ -121,8 +138,8 @@ class TickSync:
         h = self.history[name]
         if due in h:
             return h[due]
-        older = [s for s in h if s <= due]
-        return h[max(older)] if older else None
+        older = newest_at_or_before(h, due)
+        return None if older is None else h[older]
 
     def _fire(self, stamp: int, msg: Any) -> None:
         self.pending = None

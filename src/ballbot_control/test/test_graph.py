@@ -93,9 +93,25 @@ def _values(m) -> tuple:
     return tuple(float(getattr(m, f)) for f in FIELDS) + (m.mode,)
 
 
-def _lockstep_run(ros, log_dir, seconds: float):
-    """One run of the graph (processes, lockstep, seed 3): {stamp: values} of the ground
-    truth and of the estimate up to ``seconds``."""
+def _start_container(graph, hw_params: dict):
+    """hw_sim and the controllers in one ``container`` process (compose:=all), each
+    node's parameters addressed to it by name, as ``_start_graph`` gives them."""
+    from ballbot_bringup.graph import param_text
+
+    params = {"hw_sim": {"lockstep": True, "lockstep_start_timeout": START_S,
+                         "initial.legs_down": False, "initial.x": 0.0, "initial.y": 0.0,
+                         **hw_params}}
+    for exe in CONTROLLERS:
+        params[exe] = {"use_sim_time": True, **LOCKSTEP_SYNC.get(exe, {})}
+    ros_args = [arg for node, p in params.items() for key, value in p.items()
+                for arg in ("-p", f"{node}:{key}:={param_text(value)}")]
+    graph.start("ballbot_bringup", "container", args=["hw_sim", *CONTROLLERS, "--ros-args", *ros_args])
+
+
+def _lockstep_run(ros, log_dir, seconds: float, container: bool = False):
+    """One run of the graph (lockstep, seed 3; processes, or with ``container`` all in
+    one process): {stamp: values} of the ground truth and of the estimate up to
+    ``seconds``."""
     from ballbot_bringup.testing import GraphHarness
 
     node = _observer(ros, f"observer_{log_dir.name}")
@@ -109,7 +125,11 @@ def _lockstep_run(ros, log_dir, seconds: float):
     try:
         # paced at real time (it changes no result): the observer's ground-truth
         # subscription has time to be discovered long before the last 0.5 s compared
-        _start_graph(graph, ros, est_sub, {"initial.pitch": 0.02, "seed": 3, "lockstep_pace": 1.0})
+        hw = {"initial.pitch": 0.02, "seed": 3, "lockstep_pace": 1.0}
+        if container:
+            _start_container(graph, hw)
+        else:
+            _start_graph(graph, ros, est_sub, hw)
         ros.wait_for(lambda: graph.check_alive() or (est and max(est) >= seconds * 1e9), 150.0,
                      f"{seconds} simulated seconds")
     finally:
@@ -118,27 +138,34 @@ def _lockstep_run(ros, log_dir, seconds: float):
             {k: v for k, v in est.items() if k <= seconds * 1e9})
 
 
-def test_two_lockstep_runs_with_the_same_seed_are_identical(ros, tmp_path):
+def test_lockstep_runs_with_the_same_seed_are_identical_in_any_deployment(ros, tmp_path):
     """Same seed, lockstep, processes started in whatever order the OS schedules them:
     the ground truth (every float of the simulated robot) and the estimate are bitwise
-    the same in both runs, tick by tick, through the tick-0 re-sends and the start."""
-    seconds = 3.0
+    the same in two runs, tick by tick, through the tick-0 re-sends and the start; and
+    the same again with every node in one container process, where the messages go
+    in-process in another order (ballbot_common.intra_process)."""
+    seconds = 5.0
     ticks = int(round(seconds * 200)) + 1
     a_truth, a_est = _lockstep_run(ros, tmp_path / "a", seconds)
-    b_truth, b_est = _lockstep_run(ros, tmp_path / "b", seconds)
-    compared = {}
-    for name, a, b in (("ground truth", a_truth, b_truth), ("estimate", a_est, b_est)):
-        common = sorted(set(a) & set(b))
-        differ = [k for k in common if a[k] != b[k]]
-        assert not differ, (f"{name}: {len(differ)} of {len(common)} ticks differ, the first "
-                            f"at t = {differ[0] * 1e-9:.3f} s: {a[differ[0]]} != {b[differ[0]]}")
-        compared[name] = common
-    print(f"\nidentical: {len(compared['ground truth'])} ticks of ground truth and "
-          f"{len(compared['estimate'])} of the estimate (of {ticks})")
-    # the observer is not part of lockstep: it may lose a message under load. A
-    # difference at any tick carries over to every later one (integrators, the plant)
-    assert len(compared["estimate"]) > 0.9 * ticks
-    assert sum(k >= (seconds - 0.5) * 1e9 for k in compared["ground truth"]) > 50
+    runs = {"processes again": _lockstep_run(ros, tmp_path / "b", seconds),
+            "container": _lockstep_run(ros, tmp_path / "c", seconds, container=True)}
+    for run, (b_truth, b_est) in runs.items():
+        compared = {}
+        for name, a, b in (("ground truth", a_truth, b_truth), ("estimate", a_est, b_est)):
+            common = sorted(set(a) & set(b))
+            differ = [k for k in common if a[k] != b[k]]
+            assert not differ, (f"{run}, {name}: {len(differ)} of {len(common)} ticks differ, "
+                                f"the first at t = {differ[0] * 1e-9:.3f} s: "
+                                f"{a[differ[0]]} != {b[differ[0]]}")
+            compared[name] = common
+        print(f"\n{run}: identical: {len(compared['ground truth'])} ticks of ground truth "
+              f"and {len(compared['estimate'])} of the estimate (of {ticks})")
+        # the observer is not part of lockstep: it may lose a message under load, and it
+        # discovers a container (which starts at once, nothing to discover within it)
+        # seconds after its start (2.7 s measured). A difference at any tick carries
+        # over to every later one (integrators, the plant), so late ticks suffice there
+        assert len(compared["estimate"]) > (200 if run == "container" else 0.9 * ticks)
+        assert sum(k >= (seconds - 0.5) * 1e9 for k in compared["ground truth"]) > 50
 
 
 # ---------------------------------------------------------------------- hw_sim/reset

@@ -240,3 +240,17 @@ def test_a_companion_whose_messages_arrive_is_waited_for_before_discovery_says_s
     assert len(fired) == 3
     s.trigger(7 * P, "s7", now=0.0)              # flushes 5P (stale); due 6P: c1 too old
     assert pairing(fired)[-2:] == [(5 * P, "c1", ("cmd",)), (7 * P, "c1", ())]
+
+
+def test_output_cache_replays_the_last_tick_with_its_publishers():
+    c = OutputCache()
+    state, odom = [], []
+    assert c.replay(0, state.append) is False
+    c.store(P, "s1", None)                      # no odometry that tick (no audience)
+    assert c.replay(0, state.append, odom.append) is False, "not the stored tick"
+    assert c.replay(P, state.append, odom.append) is True
+    assert (state, odom) == (["s1"], [])
+    c.store(2 * P, "a", "b")
+    assert c.replay(2 * P, state.append) and state == ["s1", "a", "b"]   # one for all
+    with pytest.raises(ValueError, match="2 cached outputs, 3 publish"):
+        c.replay(2 * P, state.append, state.append, state.append)

@@ -42,6 +42,7 @@ The planar ballbot has J = 1.
 """
 from __future__ import annotations
 
+import math
 from typing import Mapping
 
 import numpy as np
@@ -124,4 +125,13 @@ def currents_to_generalized_forces(currents4, phi_x, phi_y, params) -> np.ndarra
 
 def generalized_forces_to_currents(u, phi_x, phi_y, params) -> np.ndarray:
     """Motor currents (..., 4) realizing generalized forces u on (theta_x, theta_y)."""
+    if np.ndim(phi_x) == 0 and np.ndim(phi_y) == 0 and np.shape(u) == (2,):
+        # one body state (every control period): J^T is lower triangular, solved by
+        # hand -- numpy's batched solve costs more than the rest of the controller
+        cx, cy = math.cos(phi_x), math.cos(phi_y)
+        tau_x = float(u[0]) / cx
+        tau_y = (float(u[1]) + math.sin(phi_x) * math.sin(phi_y) * tau_x) / cy
+        kt = _kt(params)
+        ix, iy = tau_x / kt, tau_y / kt
+        return np.array([ix, ix, iy, iy])
     return ball_torques_to_currents(generalized_forces_to_motor_torques(u, phi_x, phi_y), params)

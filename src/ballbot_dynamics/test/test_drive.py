@@ -53,6 +53,13 @@ def test_virtual_work_and_inverse(rng):
     # vectorized over body angles
     J = drive.drive_jacobian(np.zeros(5), np.linspace(-0.2, 0.2, 5))
     assert J.shape == (5, 2, 2)
+    # the batched solve and the one-state path (solved by hand) agree
+    phx, phy = rng.uniform(-0.3, 0.3, (2, 6))
+    u = rng.uniform(-10, 10, (6, 2))
+    batched = drive.generalized_forces_to_currents(u, phx, phy, p)
+    one_by_one = [drive.generalized_forces_to_currents(u[i], phx[i], phy[i], p) for i in range(6)]
+    assert batched.shape == (6, 4)
+    assert np.allclose(batched, one_by_one, rtol=1e-12, atol=1e-12)
 
 
 def test_drive_moves_the_ball_and_tilts_the_body_back():

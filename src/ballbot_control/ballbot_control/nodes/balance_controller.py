@@ -133,8 +133,7 @@ class BalanceControllerNode(Node):
 
     def _on_repeat(self, k):
         """ballbot_state of the last tick again (hw_sim's tick-0 re-sends): same answer."""
-        for msg in self.cache.repeat(k) or ():
-            self.pub.publish(msg)
+        self.cache.replay(k, self.pub.publish)
 
     def _watchdog(self):
         """No ballbot_state for stale_periods of (simulated) time: zero currents."""

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import math
+import time
 
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -66,17 +67,31 @@ def steady_timer(node, period: float, callback):
 
 
 class Diagnostics:
-    """Publishes one DiagnosticStatus per node on ``diagnostics`` every ``period`` wall s."""
+    """Publishes one DiagnosticStatus per node on ``diagnostics`` every ``period`` wall s.
+
+    While the node steps, it publishes right after a step (``LoopStats.after_tick``),
+    once ``period`` has passed: in the slack after the node's own outputs went out, not
+    at a timer's arbitrary moment inside another node's part of a 500 Hz period (which,
+    with the nodes of one process, made that period late). A wall timer publishes when
+    the node does not step (no input: the fault must still be reported)."""
 
     def __init__(self, node, stats: LoopStats, period: float = 1.0, extra=None):
         self.node = node
         self.stats = stats
         self.extra = extra                 # callable -> dict of extra key/values
+        self.period = float(period)
+        self.last = time.monotonic()
         self.pub = node.create_publisher(DiagnosticArray, "diagnostics", 10)
-        self.timer = steady_timer(node, period, self.publish)
+        self.timer = steady_timer(node, period, self._when_due)
+        stats.after_tick = self._when_due
         self.warnings: dict[str, str] = {}
 
+    def _when_due(self) -> None:
+        if time.monotonic() - self.last >= self.period:
+            self.publish()
+
     def publish(self) -> None:
+        self.last = time.monotonic()
         s = self.stats.summary()
         extra = self.extra() if self.extra else {}
         status = DiagnosticStatus()

@@ -131,10 +131,8 @@ class OuterLoopNode(Node):
         self.pub_arm.publish(jt)
 
     def _on_state(self, st: BallbotState):
-        cached = self.cache.repeat(stamp_ns(st.header.stamp))
-        if cached is not None:        # the last tick again (hw_sim's tick-0 re-sends):
-            for msg in cached:        # same answer, the controller does not step again
-                self.pub.publish(msg)
+        # the last tick again (hw_sim's tick-0 re-sends): the same answer, not a new step
+        if self.cache.replay(stamp_ns(st.header.stamp), self.pub.publish):
             return
         t0 = time.perf_counter()
         k = stamp_ns(st.header.stamp)

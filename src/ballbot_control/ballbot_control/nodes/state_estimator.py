@@ -108,9 +108,7 @@ class StateEstimatorNode(Node):
     # ---------------------------------------------------------------- the tick
     def _on_repeat(self, k):
         """joint_states of the last tick again (hw_sim's tick-0 re-sends): same answer."""
-        for pub, msg in zip((self.pub_state, self.pub_odom), self.cache.repeat(k) or ()):
-            if msg is not None:
-                pub.publish(msg)
+        self.cache.replay(k, self.pub_state.publish, self.pub_odom.publish)
 
     def _on_tick(self, tick):
         t0 = time.perf_counter()

@@ -45,6 +45,8 @@ from ballbot_common.discovery import publisher_count_cache
 from ballbot_common.node_main import run
 from ballbot_common.publication_counter import count_publications, has_audience
 
+from ..command_book import CommandBook
+
 from ..maps import MapError
 from ..obstacles import Obstacle
 from ..sensors import quaternion_from_euler
@@ -233,24 +235,20 @@ class HwSimNode(Node):
             "leg_cmd": self.create_subscription(LegCommand, "leg_cmd", self._on_legs, SENSOR_QOS),
             "arm_cmd": self.create_subscription(ArmCommand, "arm_cmd", self._on_arms, SENSOR_QOS),
         }
-        self.last_stamp = {t: -1 for t in COMMAND_TOPICS}
-        # lockstep: commands applied one period late, by stamp -> (message, apply)
-        self.lagged: dict[str, dict] = ({t: {} for t in p["lockstep_lag_topics"]}
-                                        if self.lockstep else {})
         # asked per command message: a cached graph query (0.2 s: a controller that
         # appears is waited for soon)
         self.has_publishers = {t: publisher_count_cache(self, sub.topic_name, every=0.2)
                                for t, sub in self.subs.items()}
+        # per-period command bookkeeping; lockstep: lag topics applied one period late
+        self.book = CommandBook(COMMAND_TOPICS, self.lockstep_topics,
+                                p["lockstep_lag_topics"] if self.lockstep else (),
+                                self.sim.control_period_ns, self.has_publishers)
         self.create_service(ApplyDisturbance, "hw_sim/apply_disturbance", self._srv_disturbance)
         self.create_service(ResetSimulation, "hw_sim/reset", self._srv_reset)
         self.create_service(SetObstacles, "hw_sim/set_obstacles", self._srv_obstacles)
 
-        # diagnostics bookkeeping
-        # ball_cmd_periods / ball_cmd_late: control periods integrated since the first ball
-        # command, and those integrated without the command answering that period's
-        # sensors (real time: the loop missed its deadline; lockstep: a timeout)
-        self.counts = {"refused": 0, "saturated": 0, "lockstep_timeouts": 0,
-                       "ball_cmd_periods": 0, "ball_cmd_late": 0}
+        # diagnostics bookkeeping (the loop's timing: self.book)
+        self.counts = {"refused": 0, "saturated": 0, "lockstep_timeouts": 0}
         self.window = {"error": [], "warn": []}
         self.last_diag_tick = -10**12
         self.last_status = None
@@ -278,13 +276,6 @@ class HwSimNode(Node):
         return super().destroy_node()
 
     # -- commands ----------------------------------------------------------------------
-    def _note(self, topic: str, msg, result) -> None:
-        self.last_stamp[topic] = max(self.last_stamp[topic], time_to_ns(msg.header.stamp))
-        if result is not None:
-            self._count(result)
-        self._collect_events()
-        if self.lockstep:
-            self._try_advance()
 
     def _count(self, result) -> None:
         if not result.accepted:
@@ -294,25 +285,13 @@ class HwSimNode(Node):
 
     def _command(self, topic: str, msg, apply) -> None:
         """Apply a command now, or (lockstep, a ``lockstep_lag_topics`` topic) keep it
-        for the control period after the one it answers (``_apply_lagged``)."""
-        if topic in self.lagged:
-            self.lagged[topic][time_to_ns(msg.header.stamp)] = (msg, apply)
-            self._note(topic, msg, None)
-        else:
-            self._note(topic, msg, apply(msg))
-
-    def _apply_lagged(self) -> None:
-        """Before integrating tick k: apply each lagged topic's command stamped k-1 (or
-        its latest older one), whatever else has arrived since: deterministic."""
-        due = self.sim.stamp_ns - self.sim.control_period_ns
-        for buffer in self.lagged.values():
-            stamps = [t for t in buffer if t <= due]
-            if not stamps:
-                continue
-            msg, apply = buffer[max(stamps)]
-            self._count(apply(msg))
-            for t in stamps:
-                del buffer[t]
+        for the control period after the one it answers (``CommandBook.due``)."""
+        result = self.book.received(topic, time_to_ns(msg.header.stamp), msg, apply)
+        if result is not None:
+            self._count(result)
+        self._collect_events()
+        if self.lockstep:
+            self._try_advance()
 
     def _on_ball(self, msg: BallMotorCommand) -> None:
         self._command("ball_motor_cmd", msg, lambda m: self.sim.set_ball_currents(list(m.currents)))
@@ -328,24 +307,12 @@ class HwSimNode(Node):
                                                                          list(m.effort)))
 
     # -- time ---------------------------------------------------------------------------
-    def _ready(self, lag: bool = True) -> bool:
-        """Every lockstep topic with a publisher has answered this tick (a lagged topic:
-        the previous tick, unless ``lag`` is False as at the start, where every
-        controller must have answered tick 0 so that the run starts the same way)."""
-        stamp = self.sim.stamp_ns
-        for topic in self.lockstep_topics:
-            needed = stamp - self.sim.control_period_ns if lag and topic in self.lagged else stamp
-            if self.last_stamp[topic] >= needed:
-                continue
-            if self.has_publishers[topic]():
-                return False
-        return True
-
     def _try_advance(self) -> None:
         now = time.monotonic()
         if not self.started:
             all_there = all(self.has_publishers[t]() for t in self.lockstep_topics)
-            if not (all_there and self._ready(lag=False)) and now - self.created < self.p["lockstep_start_timeout"]:
+            # every controller must have answered tick 0 itself: the run starts the same way
+            if not (all_there and self.book.ready(self.sim.stamp_ns, lag=False)) and now - self.created < self.p["lockstep_start_timeout"]:
                 if now - self.last_republish > 0.1:
                     self.last_republish = now
                     self._publish_tick(republish=True)
@@ -363,12 +330,11 @@ class HwSimNode(Node):
             if self.sim.control_tick >= allowed:
                 self.wait_start = max(self.wait_start, now)  # waiting for the wall clock, not for commands
                 return
-        if self._ready():
+        if self.book.ready(self.sim.stamp_ns):
             self._advance()
         elif now - self.wait_start > self.p["lockstep_timeout"]:
             self.counts["lockstep_timeouts"] += 1
-            missing = [t for t in self.lockstep_topics
-                       if self.last_stamp[t] < self.sim.stamp_ns and self.has_publishers[t]()]
+            missing = self.book.missing(self.sim.stamp_ns)
             self.window["warn"].append(f"lockstep: no {missing} for tick {self.sim.control_tick} "
                                        f"within {self.p['lockstep_timeout']} s; went on")
             self._advance()
@@ -391,12 +357,9 @@ class HwSimNode(Node):
             self._advance()
 
     def _advance(self) -> None:
-        self._apply_lagged()
-        answered = self.last_stamp["ball_motor_cmd"]
-        if answered >= 0:
-            self.counts["ball_cmd_periods"] += 1
-            if answered < self.sim.stamp_ns:
-                self.counts["ball_cmd_late"] += 1
+        for msg, apply in self.book.due(self.sim.stamp_ns):
+            self._count(apply(msg))
+        self.book.integrating(self.sim.stamp_ns)
         try:
             self.sim.step_control()
         except FloatingPointError as exc:
@@ -445,6 +408,7 @@ class HwSimNode(Node):
         js.velocity = [float(v) for v in m.joint_velocity]
         js.effort = [float(v) for v in m.joint_effort]
         self.pub_joints.publish(js)
+        self.book.sensors_sent(m.stamp_ns)
         # the estimator's three inputs go first: they start the tick's critical path
         if not republish and m.tick % self.clock_every == 0:
             self.pub_clock.publish(ClockMsg(clock=stamp))
@@ -549,8 +513,11 @@ class HwSimNode(Node):
                          KeyValue(key="sim_time", value=f"{self.sim.time:.3f}"),
                          KeyValue(key="achieved_real_time_factor", value=f"{rtf:.3f}"),
                          KeyValue(key="lockstep_timeouts", value=str(self.counts["lockstep_timeouts"])),
-                         KeyValue(key="ball_cmd_periods", value=str(self.counts["ball_cmd_periods"])),
-                         KeyValue(key="ball_cmd_late", value=str(self.counts["ball_cmd_late"]))]
+                         KeyValue(key="ball_cmd_periods", value=str(self.book.periods)),
+                         KeyValue(key="ball_cmd_late", value=str(self.book.late))]
+        # the controllers' round trip (sensors out -> ball command in), wall ms
+        timing.values += [KeyValue(key=f"ball_cmd_latency_{k}_ms", value=f"{v:.3f}")
+                          for k, v in self.book.latency_ms().items()]
         msg.status = [cmd, safety, timing]
         self.pub_diag.publish(msg)
         self.window = {"error": [], "warn": []}
@@ -581,7 +548,7 @@ class HwSimNode(Node):
         if result.accepted:
             # the next tick published is the first one integrated from the reset state
             self.reset_stamp_ns = self.sim.stamp_ns + self.sim.control_period_ns
-            for buffer in self.lagged.values():
+            for buffer in self.book.lagged.values():
                 buffer.clear()          # commands for the old state must not reach the new one
             self._collect_events()
             if self.sim.status != self.last_status:
