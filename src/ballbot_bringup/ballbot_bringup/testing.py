@@ -87,15 +87,19 @@ class RosHarness:
         rclpy.init(context=self.context)
         self.executor = MultiThreadedExecutor(num_threads=2, context=self.context)
         self.nodes = []
+        self._stopping = threading.Event()
         self._thread = threading.Thread(target=self._spin, daemon=True)
         self._thread.start()
 
     def _spin(self) -> None:
-        # spin() keeps the wait set between callbacks; a spin_once loop rebuilds it for
-        # every callback and can sleep a whole timeout between the steps of a lockstep tick.
+        # spin_once with one fixed timeout keeps rclpy's ready-callback generator (and so
+        # its wait set) between calls, as spin() does; unlike spin(), the loop can be
+        # left (close) before the executor is shut down: shutting it down under a
+        # spinning thread races with its wait (a guard condition gone mid-wait)
         from rclpy.executors import ExternalShutdownException
         try:
-            self.executor.spin()
+            while not self._stopping.is_set():
+                self.executor.spin_once(timeout_sec=0.2)
         except (ExternalShutdownException, RuntimeError):
             pass
 
@@ -119,6 +123,9 @@ class RosHarness:
                  f"nodes {names}")
 
     def close(self) -> None:
+        self._stopping.set()
+        self.executor.wake()
+        self._thread.join(timeout=5.0)
         self.executor.shutdown(timeout_sec=2.0)
         for node in self.nodes:
             try:
@@ -126,7 +133,6 @@ class RosHarness:
             except Exception:  # teardown must go on
                 pass
         self.context.try_shutdown()
-        self._thread.join(timeout=2.0)
 
 
 @pytest.fixture

@@ -40,7 +40,7 @@ from typing import Any, Callable
 
 from ballbot_common.stamps import newest_at_or_before
 
-__all__ = ["Tick", "TickSync", "OutputCache"]
+__all__ = ["Tick", "TickSync", "OutputCache", "Restarts"]
 
 #: companion messages kept per companion (a lag of a few ticks and some jitter)
 DEFAULT_HISTORY = 16
@@ -88,6 +88,22 @@ class OutputCache:
             if msg is not None:
                 publish[0 if len(publish) == 1 else i](msg)
         return True
+
+
+class Restarts:
+    """Whether a controller must forget what it holds in odom (a station point, a
+    heading, integrators): time went back (a restarted simulator), or odom was
+    re-anchored (``BallbotState.odom_reset_stamp`` changed: hw_sim/reset)."""
+
+    def __init__(self):
+        self.last_stamp: int | None = None
+        self.last_reset: int | None = None
+
+    def check(self, stamp_ns: int, odom_reset_ns: int) -> bool:
+        restart = ((self.last_stamp is not None and stamp_ns < self.last_stamp)
+                   or (self.last_reset is not None and odom_reset_ns != self.last_reset))
+        self.last_stamp, self.last_reset = int(stamp_ns), int(odom_reset_ns)
+        return restart
 
 
 class TickSync:

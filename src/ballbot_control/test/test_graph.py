@@ -191,7 +191,8 @@ def test_reset_re_anchors_odom_at_the_first_tick_after_it(graph, ros):
     vel = obs.create_publisher(Twist, "cmd_vel", 10)
     ros.add(obs)
     _start_graph(graph, ros, est_sub, {"lockstep_pace": 1.0, "seed": 5})
-    now = lambda: max(truth) * 1e-9 if truth else 0.0
+    live_truth = truth                  # (the name is rebound to copies below)
+    now = lambda: max(live_truth) * 1e-9 if live_truth else 0.0
 
     def until(t):
         def check():
@@ -295,6 +296,28 @@ def test_reset_re_anchors_odom_at_the_first_tick_after_it(graph, ros):
           f"ticks) before: {_fmt(pre)}; after: {_fmt(post)}; velocity at the first tick "
           f"{v_err:.4f} m/s (speed before {math.hypot(before.vx, before.vy):.3f}); "
           f"velocity from 0.15 s after: {settled[1]:.4f}")
+
+    # the controllers start over too (BallbotState.odom_reset_stamp): holding station
+    # away from the odom origin, a reset makes the reset pose the new station point and
+    # heading (before, the outer loop drove back to its old station point in odom)
+    assert call(mode_cli, SetMode.Request(mode="station_keep")).success
+    until(now() + 1.5)
+    held = max(dict(live_truth))
+    station = dict(live_truth)[held]
+    moved = math.hypot(station.x - pose["x"], station.y - pose["y"])
+    assert moved > 0.2, f"the station point is only {moved:.3f} m from the reset pose"
+    pose2 = dict(x=-1.0, y=0.5, yaw=-0.4, roll=0.0, pitch=0.0)
+    assert call(reset_cli, ResetSimulation.Request(legs_down=False, **pose2)).success
+    t_reset2 = now()
+    until(t_reset2 + 2.5)
+    late = [m for k, m in sorted(dict(live_truth).items()) if k * 1e-9 >= t_reset2 + 1.0]
+    assert len(late) > 100
+    far = max(math.hypot(m.x - pose2["x"], m.y - pose2["y"]) for m in late)
+    turned = max(abs(m.yaw - pose2["yaw"]) for m in late)
+    print(f"station {moved:.3f} m from the first reset pose; after the second reset: "
+          f"within {far * 100:.2f} cm and {math.degrees(turned):.2f} deg of it")
+    assert far < 0.05, f"{far:.3f} m from the reset pose: it went back to the old station point"
+    assert turned < math.radians(2.0)
 
 
 def _fmt(errs):

@@ -254,3 +254,14 @@ def test_output_cache_replays_the_last_tick_with_its_publishers():
     assert c.replay(2 * P, state.append) and state == ["s1", "a", "b"]   # one for all
     with pytest.raises(ValueError, match="2 cached outputs, 3 publish"):
         c.replay(2 * P, state.append, state.append, state.append)
+
+
+def test_restarts_when_time_goes_back_or_odom_is_re_anchored():
+    from ballbot_control.sync import Restarts
+    r = Restarts()
+    assert not r.check(0, 0), "the first state is a start, not a restart"
+    assert not r.check(P, 0)
+    assert r.check(2 * P, 2 * P), "odom re-anchored (hw_sim/reset)"
+    assert not r.check(3 * P, 2 * P)
+    assert r.check(P, 2 * P), "time went back (a restarted simulator)"
+    assert not r.check(2 * P, 2 * P)

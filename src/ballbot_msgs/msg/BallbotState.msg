@@ -23,6 +23,9 @@ float64[3] leg_position          # m, 0 = retracted
 bool[3] hoof_contact
 float64[4] arm_position          # rad: arm_left_1, arm_left_2, arm_right_1, arm_right_2
 float64[4] arm_velocity          # rad/s
+# The tick odom was last re-anchored at by hw_sim/reset (0: never). When it changes,
+# controllers forget what they hold in odom (station point, heading, integrators).
+builtin_interfaces/Time odom_reset_stamp
 # Mode: one of MODE_*; the leg controller owns transitions
 string mode
 string MODE_REST = "rest"

@@ -23,7 +23,7 @@ from .. import lqr
 from ..balance import AngleCommand, BalanceController, BodyState
 from ..loopstats import LoopStats
 from ..pid import clamp
-from ..sync import OutputCache, TickSync
+from ..sync import OutputCache, Restarts, TickSync
 from .common import (count_publications, node_options, BALANCING_MODES, CONTROL_QOS, Diagnostics, declare, non_negative,
                      ns_to_stamp, positive, publisher_count_cache, run, stamp_ns, steady_timer)
 
@@ -91,6 +91,7 @@ class BalanceControllerNode(Node):
         self.last_state_ns: int | None = None
         self.last_state_wall = time.monotonic()
         self.safe = ""
+        self.restarts = Restarts()
         self.pub = self.create_publisher(BallMotorCommand, "ball_motor_cmd", CONTROL_QOS)
         # the outer loop's command of the previous tick: it runs in parallel with this node
         # (one period of delay in the slow outer loop, verified in lqr.verify_cascade)
@@ -169,6 +170,8 @@ class BalanceControllerNode(Node):
             cmd = AngleCommand(clamp(cmd_msg.roll, lim), clamp(cmd_msg.pitch, lim),
                                cmd_msg.roll_rate, cmd_msg.pitch_rate, cmd_msg.roll_accel,
                                cmd_msg.pitch_accel)
+        if self.restarts.check(k, stamp_ns(st.odom_reset_stamp)):
+            self.ctrl.reset()            # a new start (hw_sim/reset): integrators from zero
         if st.mode in BALANCING_MODES:
             self.safe = ""
             body = BodyState(st.roll, st.pitch, st.roll_rate, st.pitch_rate, st.theta_x_rate,

@@ -26,7 +26,7 @@ from ..arms import ARM_JOINTS
 from ..intent import IntentDetector
 from ..loopstats import LoopStats
 from ..outer_loop import ArmCompensation, OuterLimits, OuterLoop, Reference
-from ..sync import OutputCache
+from ..sync import OutputCache, Restarts
 from .common import (count_publications, node_options, BALANCING_MODES, CONTROL_QOS, Diagnostics, declare, non_negative,
                      ns_to_stamp, positive, run, stamp_ns)
 
@@ -83,6 +83,7 @@ class OuterLoopNode(Node):
         self.cmd_vel_t: float | None = None       # sim s of the last cmd_vel (None: none yet)
         self.pending_ref: ReferenceTrajectory | None = None
         self.last_t = 0.0
+        self.restarts = Restarts()
         self.last_events: list[str] = []
         self.cache = OutputCache()
         self.pub = self.create_publisher(BodyAngleCommand, "body_angle_cmd", CONTROL_QOS)
@@ -137,7 +138,8 @@ class OuterLoopNode(Node):
         t0 = time.perf_counter()
         k = stamp_ns(st.header.stamp)
         t = k * 1e-9
-        if t < self.last_t:                      # simulator reset
+        if self.restarts.check(k, stamp_ns(st.odom_reset_stamp)):
+            # a restarted simulator or hw_sim/reset: a new station point from here
             self.loop.off()
             self.prev_mode = ""
         self.last_t = t

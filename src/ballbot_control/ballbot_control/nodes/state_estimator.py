@@ -159,6 +159,8 @@ class StateEstimatorNode(Node):
         m.arm_position = [float(v) for v in s.arm_position]
         m.arm_velocity = [float(v) for v in s.arm_velocity]
         m.mode = mode
+        if self.est.anchor_reset_ns is not None:
+            m.odom_reset_stamp = ns_to_stamp(self.est.anchor_reset_ns)
         self.pub_state.publish(m)
         o = self._odometry(stamp, s) if has_audience(self.pub_odom) else None
         if o is not None:

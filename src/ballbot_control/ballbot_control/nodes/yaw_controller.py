@@ -18,7 +18,7 @@ from std_msgs.msg import Float64
 from ballbot_dynamics import load_params
 
 from ..loopstats import LoopStats
-from ..sync import OutputCache
+from ..sync import OutputCache, Restarts
 from ..yaw import YawController, YawGains
 from .common import (count_publications, node_options, BALANCING_MODES, CONTROL_QOS, Diagnostics, declare, non_negative,
                      positive, run, stamp_ns)
@@ -54,7 +54,7 @@ class YawControllerNode(Node):
         self.heading: float | None = None
         self.commanded: float | None = None
         self.active = False
-        self.last_t = -math.inf
+        self.restarts = Restarts()
         self.cache = OutputCache()
         self.pub = self.create_publisher(YawCommand, "yaw_cmd", CONTROL_QOS)
         self.create_subscription(BallbotState, "ballbot_state", self._on_state, CONTROL_QOS)
@@ -76,12 +76,12 @@ class YawControllerNode(Node):
             return
         t0 = time.perf_counter()
         k = stamp_ns(st.header.stamp)
-        if k * 1e-9 < self.last_t:              # simulator reset: forget the old heading
+        if self.restarts.check(k, stamp_ns(st.odom_reset_stamp)):
+            # a restarted simulator or hw_sim/reset: forget the old heading
             self.heading = None
             self.commanded = None
             self.active = False
             self.ctrl.reset()
-        self.last_t = k * 1e-9
         active = st.mode in BALANCING_MODES or (self.p["active_at_rest"] and st.mode == "rest")
         if active and not self.active:
             self.ctrl.reset()
