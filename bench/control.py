@@ -14,7 +14,8 @@ same nodes, topics and parameters:
 Measured for each:
 
 * lockstep at 200 Hz and at 500 Hz: simulated seconds per wall second, the median of
-  three runs (``*.lockstep_200hz.realtime_factor``, target 3x on 2 cores);
+  three runs (``*.lockstep_200hz.realtime_factor``, target 3x on 2 cores), and the CPU
+  time all its processes spent per control period (``*.cpu_ms_per_tick``);
 * real-time mode at 500 Hz (and 200 Hz), the median of three runs: the fraction of
   control periods that hw_sim integrated without the ball command answering that
   period's sensors
@@ -40,17 +41,26 @@ from ballbot_bringup.graph_run import GraphRun
 DEPLOYMENTS = {"graph": "false", "stack": "true", "container": "all"}
 
 
+def _cpu_seconds(pid: int) -> float:
+    """User + system CPU time of a process (all its threads: DDS's included), s."""
+    fields = open(f"/proc/{pid}/stat").read().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+
+
 def _lockstep(rate: float, sim_seconds: float, compose: str) -> dict:
     with GraphRun(rate=rate, lockstep=True, legs_down=False, compose=compose,
                   record_states=False) as g:
         g.wait_started()
         g.advance(1.0)
+        pids = [c.popen.pid for c in g.group.children]
+        cpu0 = sum(_cpu_seconds(p) for p in pids)
         t0, w0 = g.now(), time.monotonic()
         g.advance(t0 + sim_seconds)
         wall = time.monotonic() - w0
         sim = g.now() - t0
+        cpu = sum(_cpu_seconds(p) for p in pids) - cpu0
         fallen = g.latest_status == "fallen"
-    return {"factor": sim / wall, "fallen": fallen}
+    return {"factor": sim / wall, "fallen": fallen, "cpu_per_tick": cpu / (sim * rate)}
 
 
 def _diag_int(g, name: str, key: str) -> int:
@@ -94,6 +104,13 @@ def run(quick: bool = False) -> list[dict]:
                         "target": 3.0 if rate == 200.0 else None, "better": "higher",
                         "note": f"median of {repeats} runs of {sim_s} simulated s balancing "
                                 f"(range {factors[0]:.2f}-{factors[-1]:.2f})" + (", FELL" if fell else "")})
+            cpu = sorted(r["cpu_per_tick"] for r in runs)
+            out.append({"metric": f"{deployment}.lockstep_{int(rate)}hz.cpu_ms_per_tick",
+                        "value": 1e3 * cpu[len(cpu) // 2], "unit": "ms", "target": None,
+                        "better": "lower",
+                        "note": "CPU time of all the graph's processes (DDS threads included) per "
+                                f"control period, median of {repeats} runs; 2 cores give "
+                                "2 CPU-ms per wall ms"})
         for rate in (500.0, 200.0):
             runs = sorted((_realtime(rate, wall_s, compose) for _ in range(repeats)),
                           key=lambda r: r["missed"])

@@ -88,6 +88,13 @@ class _LocalSub:
         self.transient_local = qos.durability == DurabilityPolicy.TRANSIENT_LOCAL
 
 
+class _Deferred:
+    __slots__ = ("fn",)
+
+    def __init__(self, fn):
+        self.fn = fn
+
+
 def _takes_plain_messages(sub: Subscription) -> bool:
     return not sub.raw and sub._callback_type is Subscription.CallbackType.MessageOnly
 
@@ -207,6 +214,16 @@ class LocalBus:
         if guard is not None:
             guard.trigger()
 
+    def after_deliveries(self, fn) -> None:
+        """Call ``fn()`` once the messages queued now (and those their callbacks publish)
+        have been delivered: work that must not delay a control period's chain of hops
+        (a node's diagnostics) runs in the slack after it."""
+        with self._lock:
+            self._order.appendleft(_Deferred(fn))     # served from the right: last
+        guard = self._guard
+        if guard is not None:
+            guard.trigger()
+
     def pending(self) -> bool:
         """Whether messages wait for delivery."""
         return bool(self._order)
@@ -226,9 +243,15 @@ class LocalBus:
                     if not self._order:
                         break
                     e = self._order.pop()
-                    if not e.queue:
+                    if type(e) is _Deferred:
+                        msg = None
+                    elif not e.queue:
                         continue        # dropped by KEEP_LAST, or the subscription is gone
-                    msg = e.queue.popleft()     # the subscription's oldest: its order holds
+                    else:
+                        msg = e.queue.popleft()     # the subscription's oldest: its order holds
+                if msg is None:
+                    e.fn()
+                    continue
                 result = e.sub.callback(msg)
                 if inspect.iscoroutine(result):
                     e.node.executor.create_task(result)

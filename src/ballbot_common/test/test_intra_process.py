@@ -225,3 +225,22 @@ def test_a_chain_of_hops_runs_depth_first_and_each_topic_in_order(world):
     spin_until(ex, lambda: len(log) == 6)
     for who in ("fast", "slow", "driver"):
         assert [d for w, d in log if w == who] == [2, 3], f"{who} out of order: {log}"
+
+
+def test_deferred_work_runs_after_the_chain_it_was_scheduled_in(world):
+    c, (a, b) = composed(world, "a", "b")
+    log = []
+    bus = intra_process.bus_of(c)
+    pub_b = b.create_publisher(Int32, "out", 10)
+
+    def on_in(m):
+        log.append(("in", m.data))
+        bus.after_deliveries(lambda: log.append(("deferred", m.data)))
+        pub_b.publish(Int32(data=m.data))
+    b.create_subscription(Int32, "in", on_in, 10)
+    a.create_subscription(Int32, "out", lambda m: log.append(("out", m.data)), 10)
+    pub = a.create_publisher(Int32, "in", 10)
+    ex = executor(c, (a, b))
+    pub.publish(Int32(data=1))
+    spin_until(ex, lambda: len(log) == 3)
+    assert log == [("in", 1), ("out", 1), ("deferred", 1)]

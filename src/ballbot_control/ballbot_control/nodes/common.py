@@ -9,6 +9,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.clock import Clock, ClockType
 from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy)
 
+from ballbot_common import intra_process
 from ballbot_common.node_params import declare_from_config
 from ballbot_common.discovery import publisher_count_cache  # noqa: F401
 from ballbot_common.node_main import run  # noqa: F401  (the nodes' main())
@@ -69,10 +70,11 @@ def steady_timer(node, period: float, callback):
 class Diagnostics:
     """Publishes one DiagnosticStatus per node on ``diagnostics`` every ``period`` wall s.
 
-    While the node steps, it publishes right after a step (``LoopStats.after_tick``),
-    once ``period`` has passed: in the slack after the node's own outputs went out, not
-    at a timer's arbitrary moment inside another node's part of a 500 Hz period (which,
-    with the nodes of one process, made that period late). A wall timer publishes when
+    While the node steps, it publishes after a step (``LoopStats.after_tick``), once
+    ``period`` has passed, and in a composed process only after that control period's
+    in-process deliveries (``intra_process.LocalBus.after_deliveries``): in the slack
+    after the chain estimator -> balance controller -> hw_sim, not inside it. (At a
+    timer's arbitrary moment it made 500 Hz periods late.) A wall timer publishes when
     the node does not step (no input: the fault must still be reported)."""
 
     def __init__(self, node, stats: LoopStats, period: float = 1.0, extra=None):
@@ -81,17 +83,29 @@ class Diagnostics:
         self.extra = extra                 # callable -> dict of extra key/values
         self.period = float(period)
         self.last = time.monotonic()
+        self.scheduled = False
         self.pub = node.create_publisher(DiagnosticArray, "diagnostics", 10)
         self.timer = steady_timer(node, period, self._when_due)
-        stats.after_tick = self._when_due
+        stats.after_tick = self._after_tick
         self.warnings: dict[str, str] = {}
 
     def _when_due(self) -> None:
         if time.monotonic() - self.last >= self.period:
             self.publish()
 
+    def _after_tick(self) -> None:
+        if self.scheduled or time.monotonic() - self.last < self.period:
+            return
+        bus = intra_process.bus_of(self.node.context)
+        if bus is None:
+            self.publish()
+        else:
+            self.scheduled = True
+            bus.after_deliveries(self.publish)
+
     def publish(self) -> None:
         self.last = time.monotonic()
+        self.scheduled = False
         s = self.stats.summary()
         extra = self.extra() if self.extra else {}
         status = DiagnosticStatus()
