@@ -31,6 +31,16 @@ def lean_deg(a):
     return np.degrees(np.arccos(np.clip(np.cos(a["roll"]) * np.cos(a["pitch"]), -1, 1)))
 
 
+def _window(g, t0=-math.inf, t1=math.inf, source="truth"):
+    """The observer's samples with t0 <= t <= t1; an empty window is an error (a figure
+    from no samples would be NaN, not a measurement)."""
+    a = g.rec.arrays(t0, t1, source=source)
+    if len(a["t"]) == 0:
+        raise RuntimeError(f"no {source} samples between {t0} and {t1} s (the observer's first "
+                           f"sample: {g.rec.truth[0].t if g.rec.truth else 'none'})")
+    return a
+
+
 def _run(name, **kw):
     return GraphRun(log_dir=LOGS / name, **kw)
 
@@ -39,7 +49,7 @@ def balance(rate=200.0, duration=60.0, transient=5.0):
     with _run("balance", rate=rate, legs_down=False) as g:
         g.wait_started()
         g.advance(duration)
-        a = g.rec.arrays(transient)
+        a = _window(g, transient)
         first = g.rec.truth[0]                   # the start (reset) position
         x0, y0 = first.x, first.y
         return {
@@ -54,14 +64,14 @@ def balance(rate=200.0, duration=60.0, transient=5.0):
 
 def _push_response(g, t_push, force, settle=5.0):
     g.advance(t_push)
-    a0 = g.rec.arrays(t_push - 0.5, t_push)
+    a0 = _window(g, t_push - 0.5, t_push)
     x0, y0 = np.mean(a0["x"]), np.mean(a0["y"])
     ok, msg = g.push(force, 0.0, 0.2)
     if not ok:
         raise RuntimeError(f"push refused: {msg}")
     t_applied = g.now()
     g.advance(t_applied + settle + 0.5)
-    a = g.rec.arrays(t_applied, t_applied + settle + 0.5)
+    a = _window(g, t_applied, t_applied + settle + 0.5)
     d = np.hypot(a["x"] - x0, a["y"] - y0)
     fallen = g.latest_status == "fallen"
     outside = np.nonzero(d >= 0.05)[0]
@@ -103,18 +113,18 @@ def velocity(rate=200.0, speed=0.5, hold=4.0):
         ok, msg = g.set_mode("velocity")
         if not ok:
             raise RuntimeError(msg)
-        yaw0 = g.rec.arrays(1.5, 2.0)["yaw"].mean()
+        yaw0 = _window(g, 1.5, 2.0)["yaw"].mean()
         for name, (vx, vy) in (("x", (speed, 0.0)), ("y", (0.0, speed)), ("stop", (0.0, 0.0))):
             t_step = g.now()
             while g.now() < t_step + hold:
                 g.cmd_vel(vx, vy)
                 g.advance(g.now() + 0.05)
-            a = g.rec.arrays(t_step + 2.0, t_step + hold)
+            a = _window(g, t_step + 2.0, t_step + hold)
             err = np.hypot(a["vx"] - vx, a["vy"] - vy)
             out[name] = {"commanded_mps": [vx, vy], "max_error_after_2s_mps": float(err.max()),
                          "max_error_after_2s_percent": float(100 * err.max() / speed),
                          "mean_speed_after_2s_mps": float(np.mean(np.hypot(a["vx"], a["vy"])))}
-        a = g.rec.arrays(2.0)
+        a = _window(g, 2.0)
         out["max_yaw_drift_deg"] = float(np.degrees(np.abs(a["yaw"] - yaw0).max()))
         out["peak_lean_deg"] = float(lean_deg(a).max())
         out["fallen"] = g.latest_status == "fallen"
@@ -125,13 +135,13 @@ def yaw(rate=200.0):
     with _run("yaw", rate=rate, legs_down=False) as g:
         g.wait_started()
         g.advance(2.0)
-        a0 = g.rec.arrays(1.5, 2.0)
+        a0 = _window(g, 1.5, 2.0)
         x0, y0, yaw0 = a0["x"].mean(), a0["y"].mean(), a0["yaw"].mean()
         # truth yaw is the wrapped map heading; unwrap to follow the turn
         g.heading(yaw0 + 2 * math.pi)
         t0 = g.now()
         g.advance(t0 + 12.0)
-        a = g.rec.arrays(t0)
+        a = _window(g, t0)
         turned = np.unwrap(a["yaw"]) - yaw0
         done = np.nonzero(np.abs(turned - 2 * math.pi) < math.radians(2))[0]
         return {"turned_deg": float(np.degrees(turned[-1])),
@@ -162,11 +172,26 @@ def transitions(rate=200.0, cycles=20, cycles_without_adjust=5, tilt=(-0.03, 0.0
             g.advance(1.0)
             rows, falls, refusals = [], 0, []
             for c in range(n):
-                t_wait = g.now() + 5.0            # the hoofs settle on the floor after sitting
-                while not all(g.rec.truth[-1].hoofs) and g.now() < t_wait:
-                    g.advance(g.now() + 0.05)
-                t_req = g.now()
-                ok, msg = g.set_mode("balance")
+                # the hoofs settle on the floor after sitting (the leg controller keeps
+                # extending a leg whose hoof lifts as the body settles): ask when every
+                # hoof has been down for 0.3 s, and again (at most 5 times) when refused
+                # because one lifted meanwhile; every refusal is reported
+                ok, msg = False, ""
+                for _attempt in range(6):
+                    t_wait, down_since = g.now() + 5.0, None
+                    while g.now() < t_wait:
+                        if all(g.rec.truth[-1].hoofs):
+                            down_since = g.now() if down_since is None else down_since
+                            if g.now() - down_since >= 0.3:
+                                break
+                        else:
+                            down_since = None
+                        g.advance(g.now() + 0.05)
+                    t_req = g.now()
+                    ok, msg = g.set_mode("balance")
+                    if ok or "not all hoofs" not in msg:
+                        break
+                    refusals.append(msg)
                 if not ok:
                     refusals.append(msg)
                     break
@@ -185,8 +210,8 @@ def transitions(rate=200.0, cycles=20, cycles_without_adjust=5, tilt=(-0.03, 0.0
                 off = [t for t, m in g.rec.modes if t >= t_bal and m == "rest"]
                 t_on = on[0] if on else t_req
                 t_off = off[0] if off else g.now()
-                a = g.rec.arrays(t_on, t_off)
-                rest_tilt = float(lean_deg(g.rec.arrays(t_req - 0.3, t_req)).max())
+                a = _window(g, t_on, t_off)
+                rest_tilt = float(lean_deg(_window(g, t_req - 0.3, t_req)).max())
                 rows.append({"cycle": c, "stood_up": up, "sat_down": down,
                              "peak_lean_deg": float(lean_deg(a).max()),
                              "tilt_at_rest_deg": rest_tilt,
@@ -220,7 +245,7 @@ def arms(rate=200.0):
     with _run("arms", rate=rate, legs_down=False, model="ballbot_3d_arms", arms=True) as g:
         g.wait_started()
         g.advance(2.0)
-        a0 = g.rec.arrays(1.5, 2.0)
+        a0 = _window(g, 1.5, 2.0)
         x0, y0 = a0["x"].mean(), a0["y"].mean()
         msg = JointTrajectory()
         msg.joint_names = joints
@@ -237,7 +262,7 @@ def arms(rate=200.0):
         msg.header.stamp.nanosec = 0
         g.arm_trajectory(msg)
         g.advance(9.0)
-        a = g.rec.arrays(3.0, 9.0)
+        a = _window(g, 3.0, 9.0)
         q_des = desired(a["t"] - 3.0)
         err = np.abs(a["arms"][:, [0, 2]] - q_des[:, None])
         return {"max_tracking_error_deg": float(np.degrees(err.max())),
@@ -262,7 +287,7 @@ def intent(rate=200.0, soft=20.0, hard=80.0):
             g.advance(t)
             time.sleep(1.2)                                  # a fresh outer_loop diagnostics
             s0 = _station(g)
-            a0 = g.rec.arrays(t - 0.5, t)
+            a0 = _window(g, t - 0.5, t)
             if not len(a0["x"]):
                 raise RuntimeError(f"no ground truth observed in [{t - 0.5}, {t}] s")
             p0 = (a0["x"].mean(), a0["y"].mean())
@@ -271,7 +296,7 @@ def intent(rate=200.0, soft=20.0, hard=80.0):
             g.advance(tp + 7.0)
             time.sleep(1.2)
             s1 = _station(g)
-            a = g.rec.arrays(tp + 6.5, tp + 7.0)
+            a = _window(g, tp + 6.5, tp + 7.0)
             p1 = (a["x"].mean(), a["y"].mean())
             out[label] = {"force_N": force, "station_before": s0, "station_after": s1,
                           "station_moved_m": float(math.hypot(s1[0] - s0[0], s1[1] - s0[1])),

@@ -39,14 +39,15 @@ def graph_run_processes(rate: float = 200.0, lockstep: bool = True,
                         model: str = "ballbot_3d", legs_down: bool = False,
                         arms: bool = False, seed: int = 0, hw_params: dict | None = None,
                         node_params: dict | None = None, controllers=CONTROLLERS,
-                        compose: str = "false", planner: bool = False
-                        ) -> list[tuple[str, list[str]]]:
+                        compose: str = "false", planner: bool = False,
+                        record_states: bool = False) -> list[tuple[str, list[str]]]:
     """(process name, argv) of the processes a :class:`GraphRun` starts, in start order
     (hw_sim last, unless ``compose="all"`` hosts it with the controllers). ``compose``
     is the description's option (false, true: the five controllers in one process, all:
     hw_sim and the controllers in one). ``hw_params``: hw_sim overrides;
     ``node_params``: {executable: overrides}. Overrides are typed like the launcher's;
-    undeclared ones are refused."""
+    undeclared ones are refused. ``record_states`` (the observer records ground truth):
+    in lockstep hw_sim starts once that subscription is there."""
     description = "sim_arms" if arms else "sim"
     specs, options = graph.describe(description, {
         "rate": repr(float(rate)), "lockstep": "true" if lockstep else "false",
@@ -62,6 +63,11 @@ def graph_run_processes(rate: float = 200.0, lockstep: bool = True,
                      "initial.x": 0.0, "initial.y": 0.0,
                      "use_sim_time": False,      # hw_sim makes the time
                      **extra, **(hw_params or {})}
+            if lockstep and record_states:
+                # lockstep starts once the observer takes ground truth: a run is
+                # recorded from its first tick however slow discovery is
+                extra = {"lockstep_start_with_observer": True, "lockstep_start_timeout": 60.0,
+                         **extra}
         by_name[spec.name] = graph.with_params(spec, extra)
     wanted = list(controllers) + (["arm_controller"] if arms else [])
     if planner:
@@ -127,7 +133,8 @@ class GraphRun:
 
         # the command lines first: a bad override fails before anything starts
         processes = graph_run_processes(rate, lockstep, model, legs_down, arms, seed,
-                                        hw_params, node_params, controllers, compose, planner)
+                                        hw_params, node_params, controllers, compose, planner,
+                                        record_states)
         self.rate = float(rate)
         self.group = ProcessGroup(log_dir=log_dir, echo=echo)
         self.context = rclpy.Context()

@@ -18,6 +18,7 @@ hw_sim:
     lockstep_lag_topics: [yaw_cmd, leg_cmd]  # applied one period late in lockstep: off the balance loop's critical path
     lockstep_timeout: 2.0        # wall s to wait for a tick's commands, then go on (a compile or a busy CPU can stall a controller for a while)
     lockstep_start_timeout: 5.0  # wall s to wait at tick 0 for publishers of all lockstep topics
+    lockstep_start_with_observer: false  # lockstep: also wait at tick 0 (within lockstep_start_timeout) for a subscriber of ground_truth/state, so an evaluation records from the first tick
     lockstep_pace: 0.0           # lockstep: 0 = as fast as the graph answers; x > 0 = at most x times real time
     friction: true               # ball friction D_c, D_v of the model (eq. 3.6)
     coulomb_smoothing: 0.01      # rad/s, tanh width of the Coulomb sign (numerical, 0 = exact sign)

@@ -18,8 +18,9 @@ periods to keep simulated time = ``real_time_factor`` x wall time. Lockstep mode
 publishing tick k it advances only when every ``lockstep_topics`` topic that has a
 publisher delivered a message stamped >= k, or after ``lockstep_timeout`` wall seconds
 (counted, reported). At tick 0 it waits up to ``lockstep_start_timeout`` for publishers
-of all lockstep topics and for their first answer, republishing the tick-0 sensors
-every 0.1 s so late-discovered controllers get them.
+of all lockstep topics and for their first answer (and, with
+``lockstep_start_with_observer``, for a subscriber of ``ground_truth/state``),
+republishing the tick-0 sensors every 0.1 s so late-discovered controllers get them.
 """
 from __future__ import annotations
 
@@ -74,6 +75,7 @@ DESCRIPTIONS = {
     "lockstep_topics": "command topics waited for in lockstep (those that have a publisher)",
     "lockstep_timeout": "wall s to wait for a tick's commands before going on with the last ones",
     "lockstep_start_timeout": "wall s to wait at tick 0 for publishers of all lockstep topics and their first answer",
+    "lockstep_start_with_observer": "lockstep: also wait at tick 0 (within lockstep_start_timeout) until ground_truth/state has a subscriber, so an evaluation records from the first tick",
     "clock_rate": "Hz of simulated time at which clock is published (0 = every control period); "
                   "use_sim_time nodes see time advance in these steps",
     "lockstep_lag_topics": "lockstep: command topics applied one control period late (the command "
@@ -312,7 +314,9 @@ class HwSimNode(Node):
         if not self.started:
             all_there = all(self.has_publishers[t]() for t in self.lockstep_topics)
             # every controller must have answered tick 0 itself: the run starts the same way
-            if not (all_there and self.book.ready(self.sim.stamp_ns, lag=False)) and now - self.created < self.p["lockstep_start_timeout"]:
+            observed = not self.p["lockstep_start_with_observer"] or self.pub_truth.get_subscription_count() > 0
+            if not (all_there and observed and self.book.ready(self.sim.stamp_ns, lag=False)) \
+                    and now - self.created < self.p["lockstep_start_timeout"]:
                 if now - self.last_republish > 0.1:
                     self.last_republish = now
                     self._publish_tick(republish=True)
