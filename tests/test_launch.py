@@ -59,13 +59,13 @@ def wait_for_line(proc: subprocess.Popen, needle: str, timeout: float) -> list[s
                          f"\nstdout:\n{''.join(lines[-30:])}")
 
 
-def test_sigterm_stops_everything():
-    expected = {spec.executable for spec in graph.describe("sim")[0]}
-    proc = start_launch("lockstep:=false")
+def _assert_launch_stops_cleanly(args: list[str], processes: list[str]) -> None:
+    """The launch comes up with exactly ``processes`` (executables) running our nodes
+    (the launcher has seen every node on the ROS graph), and SIGTERM stops them all."""
+    proc = start_launch(*args)
     try:
         wait_for_line(proc, "nodes up", timeout=90)
-        running = our_node_processes()
-        assert set(running.values()) == expected
+        assert sorted(our_node_processes().values()) == sorted(processes)
         proc.send_signal(signal.SIGTERM)
         assert proc.wait(timeout=30) == 0
         time.sleep(0.2)
@@ -73,26 +73,20 @@ def test_sigterm_stops_everything():
     finally:
         if proc.poll() is None:
             proc.kill()
+
+
+def test_sigterm_stops_everything():
+    _assert_launch_stops_cleanly(["lockstep:=false"],
+                                 [spec.executable for spec in graph.describe("sim")[0]])
 
 
 def _assert_composed_launch(option: str, host: str, hosted: set) -> None:
-    """compose:=OPTION: ``host`` runs the ``hosted`` nodes in one process; the launcher
-    still sees every node of the description on the ROS graph (time runs in lockstep
-    only if every controller answers) and stops them all cleanly."""
+    """compose:=OPTION: ``host`` runs the ``hosted`` nodes in one process; every other
+    node keeps its own (time runs in lockstep only if every controller answers)."""
     specs = graph.describe("sim", {"compose": option})[0]
     assert {s.executable for s in specs if s.host} == hosted
-    proc = start_launch(f"compose:={option}", "lockstep:=true", "legs_down:=false")
-    try:
-        wait_for_line(proc, "nodes up", timeout=90)
-        running = sorted(our_node_processes().values())
-        assert running == sorted({s.executable for s in specs if not s.host} | {host})
-        proc.send_signal(signal.SIGTERM)
-        assert proc.wait(timeout=30) == 0
-        time.sleep(0.2)
-        assert our_node_processes() == {}
-    finally:
-        if proc.poll() is None:
-            proc.kill()
+    _assert_launch_stops_cleanly([f"compose:={option}", "lockstep:=true", "legs_down:=false"],
+                                 [s.executable for s in specs if not s.host] + [host])
 
 
 def test_compose_hosts_the_balancing_nodes_in_one_process():

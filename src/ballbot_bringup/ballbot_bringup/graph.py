@@ -74,6 +74,13 @@ def _map_name(text: str) -> str:
     return text.strip()
 
 
+def _compose(text: str) -> str:
+    """compose:= false | true | all -> "" | "control" | "all"."""
+    if text.strip().lower() == "all":
+        return "all"
+    return "control" if _bool(text) else ""
+
+
 #: Launch options shared by every description: name -> Option.
 OPTIONS: dict[str, Option] = {
     "map": Option("lab", "map name (lab, empty, corridor) or path to a Nav2 map YAML",
@@ -90,7 +97,7 @@ OPTIONS: dict[str, Option] = {
                       "(ballbot_control control_stack); all: hw_sim and every controller "
                       "in one process (ballbot_bringup container). One executor, the same "
                       "nodes and topics, messages between them delivered in-process",
-                      lambda s: _compose(s)),
+                      _compose),
 }
 
 #: the executable that hosts the balancing controllers with compose:=true
@@ -98,12 +105,6 @@ CONTROL_HOST = "control_stack"
 #: (package, executable) hosting hw_sim and the controllers with compose:=all
 CONTAINER = ("ballbot_bringup", "container")
 
-
-def _compose(text: str) -> str:
-    """compose:= false | true | all -> "" | "control" | "all"."""
-    if text.strip().lower() == "all":
-        return "all"
-    return "control" if _bool(text) else ""
 
 CONTROLLERS = ("state_estimator", "balance_controller", "outer_loop", "yaw_controller",
                "leg_controller")
@@ -181,6 +182,19 @@ def host_command(specs: list[NodeSpec]) -> tuple[str, str, list[str]]:
     package = first.host_package or first.package
     names = [s.name for s in specs] if (package, first.host) == CONTAINER else []
     return package, first.host, names
+
+
+def override_args(spec: NodeSpec, scoped: bool = False) -> list[str]:
+    """``spec``'s overrides and remaps as ``--ros-args`` arguments (``-p key:=value``,
+    ``-r src:=dst``); ``scoped``: addressed to the node by name (``-p node:key:=value``),
+    for a process hosting several nodes."""
+    prefix = f"{spec.name}:" if scoped else ""
+    args = []
+    for key, value in spec.params.items():
+        args += ["-p", f"{prefix}{key}:={param_text(value)}"]
+    for src, dst in spec.remaps.items():
+        args += ["-r", f"{prefix}{src}:={dst}"]
+    return args
 
 
 def processes(nodes: list[NodeSpec]) -> list[tuple[str, list[NodeSpec]]]:

@@ -34,8 +34,7 @@ def generate_for(name: str):
                 # several nodes in one process: every node's defaults file (each keyed
                 # by its node name) and its overrides addressed to it by name
                 files = [f for s in hosted for f in defaults(s)]
-                overrides = [arg for s in hosted for key, value in s.params.items()
-                             for arg in ("-p", f"{s.name}:{key}:={graph.param_text(value)}")]
+                overrides = [arg for s in hosted for arg in graph.override_args(s, scoped=True)]
                 package, executable, names = graph.host_command(hosted)
                 actions.append(Node(package=package, executable=executable,
                                     arguments=names, parameters=files,

@@ -32,11 +32,7 @@ def node_argv(spec: graph.NodeSpec) -> list[str]:
     params_file = _params_file(spec)
     if params_file is not None:
         argv += ["--params-file", str(params_file)]
-    for key, value in spec.params.items():
-        argv += ["-p", f"{key}:={graph.param_text(value)}"]
-    for src, dst in spec.remaps.items():
-        argv += ["-r", f"{src}:={dst}"]
-    return argv
+    return argv + graph.override_args(spec)
 
 
 def composed_argv(specs: list[graph.NodeSpec]) -> list[str]:
@@ -50,10 +46,7 @@ def composed_argv(specs: list[graph.NodeSpec]) -> list[str]:
         params_file = _params_file(spec)
         if params_file is not None:
             argv += ["--params-file", str(params_file)]
-        for key, value in spec.params.items():
-            argv += ["-p", f"{spec.name}:{key}:={graph.param_text(value)}"]
-        for src, dst in spec.remaps.items():
-            argv += ["-r", f"{spec.name}:{src}:={dst}"]
+        argv += graph.override_args(spec, scoped=True)
     return argv
 
 

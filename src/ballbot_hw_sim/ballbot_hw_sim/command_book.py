@@ -78,6 +78,11 @@ class CommandBook:
                 del buffer[t]
         return out
 
+    def drop_lagged(self) -> None:
+        """Forget the kept lag-topic commands (a reset: they answer the old state)."""
+        for buffer in self.lagged.values():
+            buffer.clear()
+
     # -- lockstep -------------------------------------------------------------------
     def needed(self, topic: str, stamp_ns: int, lag: bool = True) -> int:
         return stamp_ns - self.period_ns if lag and topic in self.lagged else stamp_ns
@@ -89,18 +94,14 @@ class CommandBook:
                 if self.last_stamp[t] < self.needed(t, stamp_ns, lag) and self.has_publishers[t]()]
 
     def ready(self, stamp_ns: int, lag: bool = True) -> bool:
-        for t in self.lockstep_topics:
-            if self.last_stamp[t] < self.needed(t, stamp_ns, lag) and self.has_publishers[t]():
-                return False
-        return True
+        return not self.missing(stamp_ns, lag)
 
     # -- timing ---------------------------------------------------------------------
     def sensors_sent(self, stamp_ns: int) -> None:
         """Tick ``stamp_ns``'s sensors went out now (a re-send keeps the first time)."""
         self._sent.setdefault(int(stamp_ns), self.clock())
-        if len(self._sent) > 64:                  # answers that never came
-            for t in sorted(self._sent)[:-64]:
-                del self._sent[t]
+        while len(self._sent) > 64:               # answers that never came: oldest first
+            del self._sent[next(iter(self._sent))]
 
     def integrating(self, stamp_ns: int) -> None:
         """The period from tick ``stamp_ns`` is being integrated now."""

@@ -84,3 +84,10 @@ def test_latency_is_from_sensors_out_to_the_ball_command_of_that_stamp():
 def test_unknown_topics_are_refused():
     with pytest.raises(ValueError, match="not command topics"):
         CommandBook(TOPICS, ["ball_cmd"], (), P, {})
+
+
+def test_drop_lagged_forgets_kept_commands():
+    b = book()
+    b.received("yaw_cmd", 4 * P, "old", lambda m: None)
+    b.drop_lagged()
+    assert b.due(5 * P) == []

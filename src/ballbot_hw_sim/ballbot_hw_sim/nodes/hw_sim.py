@@ -278,7 +278,6 @@ class HwSimNode(Node):
         return super().destroy_node()
 
     # -- commands ----------------------------------------------------------------------
-
     def _count(self, result) -> None:
         if not result.accepted:
             self.counts["refused"] += 1
@@ -552,8 +551,7 @@ class HwSimNode(Node):
         if result.accepted:
             # the next tick published is the first one integrated from the reset state
             self.reset_stamp_ns = self.sim.stamp_ns + self.sim.control_period_ns
-            for buffer in self.book.lagged.values():
-                buffer.clear()          # commands for the old state must not reach the new one
+            self.book.drop_lagged()     # commands for the old state must not reach the new one
             self._collect_events()
             if self.sim.status != self.last_status:
                 self.pub_status.publish(String(data=self.sim.status))
