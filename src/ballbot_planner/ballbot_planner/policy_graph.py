@@ -1,0 +1,432 @@
+"""The gracefully-prepares graph, policy trees and dynamic replanning (thesis 5.3.2-5.3.4).
+
+ROS-free. Nodes are the instances of a ``PolicyLibrary``; node i has an edge to node j
+when the palette says policy(i) gracefully prepares policy(j) placed at i's end with
+heading turned by r quarter turns (``palette.prepares``). Edges are found per template
+(a policy at a heading), then expanded over the lattice with array arithmetic, and
+stored as CSR arrays in both directions.
+
+Costs: ``"time"`` (each policy's duration, s) or ``"length"`` (its path length, m).
+Moving from node i to its successor costs i's own cost, so ``cost_to_goal[i]`` is the
+time (or distance) of running i and every policy after it until the goal node starts.
+
+* ``goal_node``: the trim instance whose goal set holds the goal state, nearest to it
+  (Euclidean distance between the goal state and the goal set's centre in (x, y, x', y')).
+* ``build_tree`` (Alg. 5.1, 5.2): Dijkstra from the goal over reversed edges, invalid
+  nodes skipped; ``cost_to_goal`` and ``next_to_goal`` for every node (inf / -1 where
+  the goal cannot be reached).
+* ``Replanner`` (Alg. 5.3, 5.4): keeps the base tree (static map only). When the set of
+  invalid nodes changes, the affected set U, every node whose base path to the goal
+  passes an invalid node, is the union of the invalid nodes' base subtrees; it is read
+  off a depth-first order of the base tree (each subtree is one contiguous slice). The
+  tree is reset to the base tree and only U is re-solved, by Dijkstra over U with a
+  virtual source joined to each valid node of U at the cost of its best valid successor
+  outside U: exactly the costs a tree from scratch gives, in time proportional to U.
+* ``SurveillancePlan``: a cyclic list of goals through constant-velocity trims, one tree
+  per goal, checked so that each goal's node reaches the next goal.
+
+All the Dijkstra runs use scipy.sparse.csgraph (C); nothing loops in Python per node or
+edge.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import depth_first_order, dijkstra
+
+from .instantiation import PolicyLibrary, _expand_ranges
+from .policy import rotation
+
+__all__ = ["PolicyGraph", "PolicyTree", "Replanner", "RepairResult", "SurveillancePlan",
+           "GoalError", "build_graph", "build_tree", "goal_node", "affected_nodes",
+           "repair_tree", "COSTS"]
+
+COSTS = ("time", "length")
+
+
+class GoalError(ValueError):
+    """A goal cannot be planned to; ``reason`` is one of ``not_finite``, ``outside_map``,
+    ``in_obstacle``, ``not_covered``, ``goal_invalid``, ``unreachable``."""
+
+    def __init__(self, reason: str, message: str):
+        super().__init__(message)
+        self.reason = reason
+
+
+@dataclass
+class PolicyGraph:
+    """The gracefully-prepares graph over a library's nodes, as CSR arrays.
+
+    ``succ_ptr, succ`` list each node's successors; ``pred_ptr, pred`` its predecessors.
+    ``cost[kind]`` is the per-node cost (s or m) of leaving the node along any edge.
+    """
+    library: PolicyLibrary
+    succ_ptr: np.ndarray
+    succ: np.ndarray
+    pred_ptr: np.ndarray
+    pred: np.ndarray
+    cost: dict[str, np.ndarray]
+    seconds: float = 0.0
+    _reversed: dict = field(default_factory=dict, repr=False)
+
+    @property
+    def size(self) -> int:
+        return len(self.succ_ptr) - 1
+
+    @property
+    def edges(self) -> int:
+        return int(self.succ.size)
+
+    def successors(self, node: int) -> np.ndarray:
+        return self.succ[self.succ_ptr[node]:self.succ_ptr[node + 1]]
+
+    def predecessors(self, node: int) -> np.ndarray:
+        return self.pred[self.pred_ptr[node]:self.pred_ptr[node + 1]]
+
+    def reversed_matrix(self, cost: str) -> csr_matrix:
+        """Row j lists j's predecessors i with weight cost[i] (the Dijkstra graph)."""
+        if cost not in self._reversed:
+            self._reversed[cost] = csr_matrix(
+                (self.cost[cost][self.pred], self.pred, self.pred_ptr), shape=(self.size, self.size))
+        return self._reversed[cost]
+
+
+def _template_successors(library: PolicyLibrary):
+    """Per template, the (successor template, lattice step) pairs from ``prepares``."""
+    tm = library.templates
+    policies = library.palette.policies
+    d = library.d
+    triples = set()
+    for a, b, r in library.palette.prepares:
+        step = policies[a].displacement / d
+        for ra in range(4):
+            ta, tb = int(tm.of[a, ra]), int(tm.of[b, (ra + r) % 4])
+            ds = np.round(rotation(ra) @ step).astype(np.int64)
+            triples.add((ta, tb, int(ds[0]), int(ds[1])))
+    rows = np.array(sorted(triples), np.int64).reshape(-1, 4)
+    ptr = np.zeros(len(tm) + 1, np.int64)
+    np.add.at(ptr, rows[:, 0] + 1, 1)
+    return np.cumsum(ptr), rows[:, 1], rows[:, 2:]
+
+
+def _edges(library: PolicyLibrary) -> tuple[np.ndarray, np.ndarray]:
+    """(succ_ptr, succ): every node's successors, from the template successors.
+
+    Nodes of one (block, template) are consecutive ids in lattice order, so looking up
+    all their successors at once (one flat gather in a -1-padded copy of ``node_of``)
+    yields the edges already sorted by source.
+    """
+    ptr, succ_t, step = _template_successors(library)
+    B, T, Nj, Ni = library.node_of.shape
+    P = int(np.abs(step).max(initial=0))
+    padded = np.pad(library.node_of, ((0, 0), (0, 0), (P, P), (P, P)), constant_values=-1)
+    Njp, Nip = Nj + 2 * P, Ni + 2 * P
+    flat = padded.ravel()
+    counts = np.zeros(library.size, np.int64)
+    dsts = []
+    for b in range(B):
+        for t in range(T):
+            nodes = library.node_of[b, t][library.node_of[b, t] >= 0]
+            k = slice(ptr[t], ptr[t + 1])
+            if nodes.size == 0 or ptr[t] == ptr[t + 1]:
+                continue
+            gi, gj = library.lattice[nodes, 0], library.lattice[nodes, 1]
+            here = (b * T * Njp + (gj + P)) * Nip + gi + P
+            offset = succ_t[k] * Njp * Nip + step[k, 1] * Nip + step[k, 0]
+            dst = flat[here[:, None] + offset[None, :]]
+            ok = (dst >= 0) & (dst != nodes[:, None])
+            counts[nodes] = ok.sum(axis=1)
+            dsts.append(dst[ok])
+    succ_ptr = np.zeros(library.size + 1, np.int64)
+    np.cumsum(counts, out=succ_ptr[1:])
+    succ = np.concatenate(dsts).astype(np.int32) if dsts else np.zeros(0, np.int32)
+    return succ_ptr, succ
+
+
+def build_graph(library: PolicyLibrary) -> PolicyGraph:
+    """The gracefully-prepares graph of ``library`` (module doc)."""
+    import time
+    t0 = time.perf_counter()
+    n = library.size
+    succ_ptr, succ = _edges(library)
+    forward = csr_matrix((np.ones(succ.size, np.int8), succ, succ_ptr), shape=(n, n))
+    backward = forward.tocsc()          # column j lists j's predecessors (linear time)
+    policies = library.palette.policies
+    duration = np.array([p.duration for p in policies])
+    length = np.array([p.path_length for p in policies])
+    cost = {"time": duration[library.policy], "length": length[library.policy]}
+    return PolicyGraph(library, succ_ptr, succ, backward.indptr.astype(np.int64),
+                       backward.indices.astype(np.int32), cost, seconds=time.perf_counter() - t0)
+
+
+# ----------------------------------------------------------------------------------------
+# goals
+
+
+def check_goal_state(library: PolicyLibrary, state) -> np.ndarray:
+    """The goal as a finite (4,) state on the map and clear of obstacles, else GoalError."""
+    z = np.asarray(state, dtype=float).reshape(-1)
+    if z.size == 2:
+        z = np.concatenate([z, [0.0, 0.0]])
+    if z.size != 4 or not np.all(np.isfinite(z)):
+        raise GoalError("not_finite", f"goal {np.asarray(state).tolist()}: expected finite "
+                                      "(x, y) or (x, y, vx, vy)")
+    grid = library.grid
+    if not grid.contains(z[:2]):
+        x0, x1, y0, y1 = grid.extent
+        raise GoalError("outside_map", f"goal ({z[0]:.3f}, {z[1]:.3f}) m is outside the map "
+                                       f"[{x0:.2f}, {x1:.2f}] x [{y0:.2f}, {y1:.2f}] m")
+    row, col = grid.cell_of(z[:2])
+    radius = library.config.footprint_radius
+    if grid.occupied[row, col] or grid.clearance()[row, col] < radius:
+        raise GoalError("in_obstacle", f"goal ({z[0]:.3f}, {z[1]:.3f}) m is in an obstacle or "
+                                       f"within the {radius:.3f} m footprint of one")
+    return z
+
+
+def goal_node(library: PolicyLibrary, state, valid: np.ndarray | None = None,
+              kinds=None) -> int:
+    """The trim node whose goal set holds ``state`` (x, y[, vx, vy]), nearest to it.
+
+    ``kinds`` default: ``rest`` for a goal at rest, ``cruise`` for a moving one. Only
+    nodes with ``valid[node]`` are considered when ``valid`` is given.
+    """
+    z = check_goal_state(library, state)
+    if kinds is None:
+        kinds = ("rest",) if np.hypot(z[2], z[3]) < 1e-9 else ("cruise",)
+    nodes = library.nodes_containing(z, "goal", kinds=kinds, valid=valid)
+    if nodes.size == 0:
+        raise GoalError("not_covered", f"no valid {'/'.join(kinds)} policy's goal set holds the "
+                                       f"goal {np.round(z, 4).tolist()}")
+    dist = np.linalg.norm(library.goal_state(nodes) - z, axis=1)
+    return int(nodes[np.argmin(dist)])
+
+
+# ----------------------------------------------------------------------------------------
+# trees
+
+
+@dataclass
+class PolicyTree:
+    """A single-goal optimal policy tree: ``cost_to_goal`` (N,) (inf: no path) and
+    ``next_to_goal`` (N,) (-1 at the goal and where there is no path)."""
+    goal: int
+    cost_to_goal: np.ndarray
+    next_to_goal: np.ndarray
+    cost: str
+    valid: np.ndarray                    # (N,) bool the tree was built for
+    seconds: float = 0.0
+
+    def reaches(self, node: int) -> bool:
+        return bool(np.isfinite(self.cost_to_goal[node]))
+
+    def path(self, node: int) -> list[int]:
+        """Nodes from ``node`` to the goal along ``next_to_goal`` ([] if no path)."""
+        if not self.reaches(node):
+            return []
+        out = [int(node)]
+        while out[-1] != self.goal:
+            out.append(int(self.next_to_goal[out[-1]]))
+            if len(out) > len(self.next_to_goal):
+                raise RuntimeError("policy tree has a cycle")
+        return out
+
+
+def _finish(dist: np.ndarray, pred: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    nxt = np.where(pred < 0, -1, pred).astype(np.int64)
+    nxt[~np.isfinite(dist)] = -1
+    return dist, nxt
+
+
+def build_tree(graph: PolicyGraph, goal: int, valid: np.ndarray | None = None,
+               cost: str = "time") -> PolicyTree:
+    """Alg. 5.1 (all nodes valid) / 5.2 (``valid`` (N,) bool): Dijkstra from ``goal``
+    over reversed edges, never through an invalid node."""
+    import time
+    t0 = time.perf_counter()
+    if cost not in COSTS:
+        raise ValueError(f"cost must be one of {COSTS}, got {cost!r}")
+    n = graph.size
+    valid = np.ones(n, bool) if valid is None else np.asarray(valid, bool)
+    if not valid[goal]:
+        raise GoalError("goal_invalid", f"goal node {goal} is invalid (an obstacle covers it)")
+    M = graph.reversed_matrix(cost)
+    if not valid.all():
+        data = np.where(valid[M.indices], M.data, np.inf)
+        M = csr_matrix((data, M.indices, M.indptr), shape=M.shape)
+    dist, pred = dijkstra(M, directed=True, indices=goal, return_predecessors=True)
+    dist, nxt = _finish(dist, pred)
+    return PolicyTree(goal, dist, nxt, cost, valid.copy(), time.perf_counter() - t0)
+
+
+def affected_nodes(order: np.ndarray, position: np.ndarray, size: np.ndarray,
+                   invalid: np.ndarray) -> np.ndarray:
+    """Alg. 5.3: the nodes whose base path to the goal passes an ``invalid`` node, the
+    invalid nodes included. ``order`` is a depth-first order of the base tree (children
+    under their next_to_goal), ``position[i]`` node i's place in it (-1: not in the tree)
+    and ``size[i]`` its subtree size, so each subtree is one slice of ``order``."""
+    invalid = np.asarray(invalid, dtype=np.int64)
+    pos = position[invalid]
+    in_tree = pos >= 0
+    slices = _expand_ranges(pos[in_tree], size[invalid[in_tree]])
+    return np.unique(np.concatenate([order[slices], invalid[~in_tree]]))
+
+
+def repair_tree(graph: PolicyGraph, base: PolicyTree, U: np.ndarray,
+                valid: np.ndarray) -> PolicyTree:
+    """Alg. 5.4: the base tree with the nodes ``U`` re-solved for ``valid`` (N,) bool.
+
+    Every node outside U keeps its base cost and successor (its base path avoids U). A
+    valid node of U starts from its best valid successor outside U; Dijkstra over U then
+    settles the rest (module doc).
+    """
+    import time
+    t0 = time.perf_counter()
+    cost = base.cost_to_goal.copy()
+    nxt = base.next_to_goal.copy()
+    cost[U] = np.inf
+    nxt[U] = -1
+    Uv = U[valid[U]]
+    m = Uv.size
+    if m:
+        node_cost = graph.cost[base.cost]
+        count = graph.succ_ptr[Uv + 1] - graph.succ_ptr[Uv]
+        src = np.repeat(np.arange(m), count)
+        dst = graph.succ[_expand_ranges(graph.succ_ptr[Uv], count)].astype(np.int64)
+        w = node_cost[Uv][src]
+        exit_cost = w + cost[dst]            # inf unless dst is valid, outside U and reaches
+        init = np.full(m, np.inf)
+        np.minimum.at(init, src, exit_cost)
+        reach = np.isfinite(init)
+        first = np.flatnonzero(np.isfinite(exit_cost) & (exit_cost == init[src]))
+        init_next = np.full(m, -1, np.int64)
+        init_next[src[first[::-1]]] = dst[first[::-1]]
+        local = np.full(graph.size, -1, np.int64)
+        local[Uv] = np.arange(m)
+        inner = local[dst] >= 0
+        rows = np.concatenate([local[dst[inner]], np.full(int(reach.sum()), m)])
+        cols = np.concatenate([src[inner], np.flatnonzero(reach)])
+        data = np.concatenate([w[inner], init[reach]])
+        M = csr_matrix((data, (rows, cols)), shape=(m + 1, m + 1))
+        dist, pred = dijkstra(M, directed=True, indices=m, return_predecessors=True)
+        dist, pred = dist[:m], pred[:m]
+        ok = np.isfinite(dist)
+        cost[Uv[ok]] = dist[ok]
+        via = np.append(Uv, -1)[np.where(pred[ok] < 0, m, pred[ok])]
+        nxt[Uv[ok]] = np.where(pred[ok] == m, init_next[ok], via)
+    return PolicyTree(base.goal, cost, nxt, base.cost, valid.copy(), time.perf_counter() - t0)
+
+
+def _depth_first(tree: PolicyTree) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(order, position, subtree size) of the tree's nodes, children under their parent."""
+    n = len(tree.next_to_goal)
+    child = np.flatnonzero(tree.next_to_goal >= 0)
+    parent = tree.next_to_goal[child]
+    children = csr_matrix((np.ones(child.size), (parent, child)), shape=(n, n))
+    order = depth_first_order(children, tree.goal, directed=True, return_predecessors=False)
+    position = np.full(n, -1, np.int64)
+    position[order] = np.arange(order.size)
+    depth = _depths(tree.next_to_goal)
+    end = position.copy()                # last position inside each subtree
+    by_depth = order[np.argsort(-depth[order], kind="stable")]
+    levels = np.flatnonzero(np.diff(depth[by_depth])) + 1
+    for group in np.split(by_depth, levels):
+        group = group[group != tree.goal]
+        if group.size:
+            np.maximum.at(end, tree.next_to_goal[group], end[group])
+    size = np.where(position >= 0, end - position + 1, 0)
+    return order, position, size
+
+
+def _depths(nxt: np.ndarray) -> np.ndarray:
+    """Edges from each node to the root of its tree (pointer doubling: ``depth[i]`` is
+    kept equal to the number of edges from i to ``anc[i]``)."""
+    n = len(nxt)
+    anc = np.where(nxt >= 0, nxt, np.arange(n))
+    depth = (nxt >= 0).astype(np.int64)
+    while True:
+        up = anc[anc]
+        if np.array_equal(up, anc):
+            return depth
+        depth = depth + depth[anc]
+        anc = up
+
+
+@dataclass
+class RepairResult:
+    """One replanning update: the nodes that changed validity, U and the new tree."""
+    tree: PolicyTree
+    newly_invalid: np.ndarray
+    newly_valid: np.ndarray
+    affected: np.ndarray
+    seconds: float
+
+
+class Replanner:
+    """Dynamic replanning for one goal (Alg. 5.3, 5.4) on top of a base tree."""
+
+    def __init__(self, graph: PolicyGraph, base: PolicyTree):
+        self.graph = graph
+        self.base = base
+        self.tree = base
+        self._tour = None
+
+    def update(self, valid: np.ndarray) -> RepairResult:
+        """The tree for node validity ``valid`` (N,) bool (a subset of the base's)."""
+        import time
+        t0 = time.perf_counter()
+        valid = np.asarray(valid, bool)
+        newly_invalid = np.flatnonzero(self.tree.valid & ~valid)
+        newly_valid = np.flatnonzero(~self.tree.valid & valid)
+        if newly_invalid.size == 0 and newly_valid.size == 0:
+            return RepairResult(self.tree, newly_invalid, newly_valid, np.zeros(0, np.int64),
+                                time.perf_counter() - t0)
+        if self._tour is None:
+            self._tour = _depth_first(self.base)
+        invalid = np.flatnonzero(self.base.valid & ~valid)
+        U = affected_nodes(*self._tour, invalid)
+        self.tree = repair_tree(self.graph, self.base, U, valid)
+        return RepairResult(self.tree, newly_invalid, newly_valid, U, time.perf_counter() - t0)
+
+
+# ----------------------------------------------------------------------------------------
+# surveillance
+
+
+@dataclass
+class SurveillancePlan:
+    """Cyclic goals through constant-velocity trims: ``goal_nodes[k]`` (cruise nodes)
+    and ``trees[k]`` towards goal k; after goal k's node the robot follows tree k+1."""
+    goal_nodes: list[int]
+    trees: list[PolicyTree]
+
+    @classmethod
+    def build(cls, graph: PolicyGraph, goals, valid: np.ndarray | None = None,
+              cost: str = "time") -> "SurveillancePlan":
+        """``goals``: (K, 4) moving states (x, y, vx, vy), K >= 2. GoalError if a goal has
+        no cruise node or one leg of the cycle cannot be driven."""
+        goals = np.asarray(goals, dtype=float)
+        if goals.ndim != 2 or goals.shape[1] != 4 or len(goals) < 2:
+            raise GoalError("not_finite", "surveillance needs at least two goals (x, y, vx, vy)")
+        if np.any(np.hypot(goals[:, 2], goals[:, 3]) < 1e-9):
+            raise GoalError("not_covered", "surveillance goals must move (constant-velocity trims)")
+        lib = graph.library
+        nodes = [goal_node(lib, g, valid=valid, kinds=("cruise",)) for g in goals]
+        trees = [build_tree(graph, n, valid, cost) for n in nodes]
+        for k, node in enumerate(nodes):
+            nxt = (k + 1) % len(nodes)
+            if not trees[nxt].reaches(node):
+                raise GoalError("unreachable", f"surveillance: goal {k} ({goals[k, :2].tolist()}) "
+                                               f"cannot reach goal {nxt} ({goals[nxt, :2].tolist()})")
+        return cls(nodes, trees)
+
+    def leg_after(self, k: int) -> int:
+        return (k + 1) % len(self.goal_nodes)
+
+    def cycle_cost(self) -> float:
+        """Cost of one loop (s or m): goal k's node to goal k+1's, summed."""
+        return float(sum(self.trees[self.leg_after(k)].cost_to_goal[n]
+                         for k, n in enumerate(self.goal_nodes)))
+

@@ -1,0 +1,164 @@
+"""The online planning API for the navigator: one palette on one map (thesis 5.3). ROS-free.
+
+``PolicyPlanner`` owns the library (``instantiation``), the gracefully-prepares graph
+and the trees (``policy_graph``) and the laser occupancy grid (``occupancy``), and keeps
+them consistent:
+
+>>> planner = PolicyPlanner.from_config(palette, grid)          # library + graph
+>>> tree = planner.set_goal((2.0, 2.0))                          # goal node + tree
+>>> node = planner.best_start(state)                             # S holds the state
+>>> nxt = planner.next_to_goal(node)                             # after node's t_f
+>>> report = planner.integrate_scan(ranges, a0, da, rmin, rmax, laser_pose)
+>>> report.tree is planner.tree                                  # repaired in place
+
+A node's validity is "no dynamic obstacle cell among the cells it needs free"; the
+planner counts those cells per node, so an obstacle that appears and disappears again
+restores exactly the nodes it removed. Every tree is repaired from the base tree (static
+map) by Alg. 5.3/5.4, so it always equals a tree built from scratch for the current
+obstacles. ``GoalError.reason`` tells a caller why a goal was refused.
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from .instantiation import LibraryConfig, PolicyLibrary, instantiate, planner_config
+from .occupancy import CellChange, LaserHysteresis, ScanOccupancy
+from .policy_graph import (GoalError, PolicyGraph, PolicyTree, RepairResult, Replanner,
+                           SurveillancePlan, build_graph, build_tree, check_goal_state,
+                           goal_node)
+
+__all__ = ["PolicyPlanner", "ScanReport", "GoalError"]
+
+
+@dataclass
+class ScanReport:
+    """What one map update changed: cells, nodes, and the repaired tree(s)."""
+    change: CellChange
+    newly_invalid: np.ndarray
+    newly_valid: np.ndarray
+    repairs: list[RepairResult]
+    scan_seconds: float              # ray tracing and the hysteresis update
+    update_seconds: float            # cells -> nodes -> repaired trees
+
+    @property
+    def tree(self) -> PolicyTree | None:
+        return self.repairs[0].tree if self.repairs else None
+
+
+class PolicyPlanner:
+    """Library, graph, trees and laser grid for one palette on one map (module doc)."""
+
+    def __init__(self, palette, grid, library_config: LibraryConfig, hysteresis: LaserHysteresis,
+                 cost: str = "time", spacing: float | None = None):
+        t0 = time.perf_counter()
+        self.library: PolicyLibrary = instantiate(palette, grid, library_config, spacing)
+        self.graph: PolicyGraph = build_graph(self.library)
+        self.build_seconds = time.perf_counter() - t0
+        self.laser = ScanOccupancy(self.library.grid, hysteresis)
+        self.cost = cost
+        self.blocked = np.zeros(self.library.size, np.int32)
+        self.replanners: list[Replanner] = []
+        self.surveillance: SurveillancePlan | None = None
+
+    @classmethod
+    def from_config(cls, palette, grid, **library_overrides) -> "PolicyPlanner":
+        """With the defaults of navigator.yaml (and the robot's footprint radius)."""
+        p = planner_config()
+        rule = LaserHysteresis(**{k: int(p[f"laser_grid.{k}"]) for k in (
+            "hit_weight", "miss_weight", "occupied_level", "free_level", "max_level")})
+        return cls(palette, grid, LibraryConfig.from_config(**library_overrides), rule,
+                   cost=str(p["tree.cost"]))
+
+    # -- validity ----------------------------------------------------------------------
+    @property
+    def valid(self) -> np.ndarray:
+        """(N,) bool: no dynamic obstacle among the node's cells."""
+        return self.blocked == 0
+
+    def apply_cells(self, change: CellChange, scan_seconds: float = 0.0) -> ScanReport:
+        """Update node validity and repair the trees for cells that changed state."""
+        t0 = time.perf_counter()
+        before = self.valid
+        n = self.library.size
+        if change.occupied.size:
+            self.blocked += np.bincount(self.library.nodes_covering(change.occupied, unique=False),
+                                        minlength=n).astype(np.int32)
+        if change.freed.size:
+            self.blocked -= np.bincount(self.library.nodes_covering(change.freed, unique=False),
+                                        minlength=n).astype(np.int32)
+        after = self.valid
+        repairs = [r.update(after) for r in self.replanners] if change else []
+        return ScanReport(change, np.flatnonzero(before & ~after), np.flatnonzero(~before & after),
+                          repairs, scan_seconds, time.perf_counter() - t0)
+
+    def integrate_scan(self, ranges, angle_min: float, angle_increment: float,
+                       range_min: float, range_max: float, sensor_pose) -> ScanReport:
+        """One laser scan from ``sensor_pose`` (x, y, yaw) in the map frame (m, rad)."""
+        t0 = time.perf_counter()
+        change = self.laser.integrate(ranges, angle_min, angle_increment, range_min, range_max,
+                                      sensor_pose)
+        return self.apply_cells(change, time.perf_counter() - t0)
+
+    def set_dynamic_obstacles(self, occupied: np.ndarray) -> ScanReport:
+        """Replace the dynamic obstacles by a (rows, cols) bool grid of ``library.grid``."""
+        return self.apply_cells(self.laser.set_dynamic(occupied))
+
+    # -- goals and trees ---------------------------------------------------------------
+    def set_goal(self, goal) -> PolicyTree:
+        """Point-to-point goal (x, y) at rest, or a moving trim state (x, y, vx, vy):
+        its goal node (a valid trim node, nearest), the base tree on the static map and
+        the tree for the current obstacles. GoalError says why a goal is refused."""
+        node = goal_node(self.library, goal, valid=self.valid)
+        base = build_tree(self.graph, node, cost=self.cost)
+        replanner = Replanner(self.graph, base)
+        replanner.update(self.valid)
+        self.replanners = [replanner]
+        self.surveillance = None
+        return replanner.tree
+
+    def set_surveillance(self, goals) -> SurveillancePlan:
+        """Cyclic goals (K, 4) through constant-velocity trims; one repaired tree each."""
+        plan = SurveillancePlan.build(self.graph, goals, valid=self.valid, cost=self.cost)
+        self.replanners = []
+        for k, node in enumerate(plan.goal_nodes):
+            replanner = Replanner(self.graph, build_tree(self.graph, node, cost=self.cost))
+            replanner.update(self.valid)
+            self.replanners.append(replanner)
+            plan.trees[k] = replanner.tree
+        self.surveillance = plan
+        return plan
+
+    @property
+    def tree(self) -> PolicyTree | None:
+        """The current tree (of the first goal in surveillance)."""
+        return self.replanners[0].tree if self.replanners else None
+
+    def tree_for(self, leg: int) -> PolicyTree:
+        return self.replanners[leg].tree
+
+    def next_to_goal(self, node: int, leg: int = 0) -> int:
+        """The node to switch to when ``node`` ends (-1 at the goal or with no path)."""
+        return int(self.replanners[leg].tree.next_to_goal[node])
+
+    def covering_nodes(self, state) -> np.ndarray:
+        """Valid nodes whose start set holds the position state (x, y, x', y')."""
+        return self.library.nodes_containing(state, "start", valid=self.valid)
+
+    def best_start(self, state, leg: int = 0) -> int | None:
+        """The valid node whose start set holds ``state`` with the least cost to the goal
+        (None if no start set holds it or none reaches the goal)."""
+        nodes = self.covering_nodes(state)
+        if nodes.size == 0 or not self.replanners:
+            return None
+        cost = self.replanners[leg].tree.cost_to_goal[nodes]
+        if not np.isfinite(cost).any():
+            return None
+        return int(nodes[np.argmin(cost)])
+
+    def check_goal(self, goal) -> np.ndarray:
+        """The goal state if it could be planned to (finite, on the map, clear)."""
+        return check_goal_state(self.library, goal)
+
