@@ -713,7 +713,9 @@ def instantiate(palette, grid, config: LibraryConfig | None = None,
     conditions = config.conditions
     reach = max(st.reach() for blk in blocks for per in [templates.stencils(blk.phase)]
                 for c in CONDITIONS for st in per[c])
-    queries = _OccupancyQueries(cgrid.occupied, pad=max(reach, 0) + s + 2)
+    # lattice points lie at most two steps d off the grid (the lattice range is rounded
+    # out, the blocks shifted by less than d): pad so that all their cells are on the array
+    queries = _OccupancyQueries(cgrid.occupied, pad=max(reach, 0) + 2 * s + 2)
     T = len(templates)
     valid = np.zeros((len(blocks), T, Nj, Ni), bool)
     on_map = np.zeros((len(blocks), Nj, Ni), bool)

@@ -104,6 +104,26 @@ class GridMap:
         free = np.pad(~self.occupied, 1, constant_values=False)
         return distance_transform_edt(free)[1:-1, 1:-1] * self.resolution
 
+    def obstacle_distance(self, xy, within: float) -> float:
+        """Distance (m) from a map-frame point to the nearest occupied cell (its square,
+        exactly), or inf if none lies within ``within``; off-grid counts as occupied."""
+        x, y = (float(v) for v in xy)
+        n = int(np.ceil(within / self.resolution)) + 1
+        r0, c0 = self.cell_of((x, y))
+        rows, cols = np.arange(r0 - n, r0 + n + 1), np.arange(c0 - n, c0 + n + 1)
+        R, C = np.meshgrid(rows, cols, indexing="ij")
+        off = (R < 0) | (R >= self.shape[0]) | (C < 0) | (C >= self.shape[1])
+        occ = off.copy()
+        occ[~off] = self.occupied[R[~off], C[~off]]
+        if not occ.any():
+            return math.inf
+        lo_x = self.origin[0] + C[occ] * self.resolution
+        lo_y = self.origin[1] + R[occ] * self.resolution
+        dx = np.maximum(np.maximum(lo_x - x, x - lo_x - self.resolution), 0.0)
+        dy = np.maximum(np.maximum(lo_y - y, y - lo_y - self.resolution), 0.0)
+        dist = float(np.hypot(dx, dy).min())
+        return dist if dist <= within else math.inf
+
     def resampled(self, resolution: float) -> "GridMap":
         """The conservative grid of cell size ``resolution`` whose origin is the largest
         multiple of it at or below this origin (module doc)."""
@@ -150,6 +170,7 @@ def _from_values(values: np.ndarray, resolution, origin, unknown_is_occupied: bo
     if values.size and (values.min() < -1 or values.max() > 100):
         raise MapFormatError(f"{where}: data values must lie in -1..100, got "
                              f"[{values.min()}, {values.max()}]")
+    values = values.astype(np.int16)
     occupied = values >= OCCUPIED_THRESHOLD
     if unknown_is_occupied:
         occupied |= values < 0
@@ -175,7 +196,7 @@ def as_grid_map(source, unknown_is_occupied: bool = True) -> GridMap:
         yaw = _yaw_of_quaternion(pose.orientation)
         if abs(yaw) > 1e-9:
             raise MapFormatError(f"{where}: a rotated origin (yaw {yaw:.4g} rad) is not supported")
-        return _from_values(data.astype(np.int16).reshape(height, width), info.resolution,
+        return _from_values(data.reshape(height, width), info.resolution,
                             (pose.position.x, pose.position.y), unknown_is_occupied, where)
     data = getattr(source, "data", None)
     if data is not None and np.ndim(data) == 2 and hasattr(source, "resolution"):
@@ -185,7 +206,7 @@ def as_grid_map(source, unknown_is_occupied: bool = True) -> GridMap:
             raise MapFormatError(f"{where}: origin must be (x, y) or (x, y, yaw), got {origin!r}")
         if len(origin) == 3 and abs(float(origin[2])) > 1e-9:
             raise MapFormatError(f"{where}: a rotated origin (yaw {origin[2]}) is not supported")
-        return _from_values(np.asarray(data).astype(np.int16), source.resolution, origin[:2],
+        return _from_values(np.asarray(data), source.resolution, origin[:2],
                             unknown_is_occupied, where)
     raise MapFormatError(f"cannot read a map from {type(source).__name__}: expected a GridMap, "
                          "an OccupancyGrid-like object or one with 2-D data, resolution, origin")

@@ -178,9 +178,8 @@ def check_goal_state(library: PolicyLibrary, state) -> np.ndarray:
         x0, x1, y0, y1 = grid.extent
         raise GoalError("outside_map", f"goal ({z[0]:.3f}, {z[1]:.3f}) m is outside the map "
                                        f"[{x0:.2f}, {x1:.2f}] x [{y0:.2f}, {y1:.2f}] m")
-    row, col = grid.cell_of(z[:2])
     radius = library.config.footprint_radius
-    if grid.occupied[row, col] or grid.clearance()[row, col] < radius:
+    if grid.obstacle_distance(z[:2], radius) < radius:
         raise GoalError("in_obstacle", f"goal ({z[0]:.3f}, {z[1]:.3f}) m is in an obstacle or "
                                        f"within the {radius:.3f} m footprint of one")
     return z

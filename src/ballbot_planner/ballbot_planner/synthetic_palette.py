@@ -128,13 +128,19 @@ def compute_prepares(policies: list[Policy], tol: float = 1e-6) -> list[tuple[in
     return out
 
 
-def synthetic_palette(**domain) -> SyntheticPalette:
-    """The 39-policy synthetic palette (module doc); ``domain`` keywords go to
-    ``make_policy`` (position_sigma m, speed_sigma m/s, shrink, outer)."""
+def synthetic_palette(names=None, **domain) -> SyntheticPalette:
+    """The 39-policy synthetic palette (module doc), or only the policies ``names``;
+    ``domain`` keywords go to ``make_policy`` (position_sigma m, speed_sigma m/s,
+    shrink, outer)."""
     rows = []
     for row in _DESIGN:
         rows.append(row)
         if row[0].endswith("_l"):
             rows.append(_mirror(row))
+    if names is not None:
+        unknown = set(names) - {r[0] for r in rows}
+        if unknown:
+            raise ValueError(f"synthetic palette: no policies {sorted(unknown)}")
+        rows = [r for r in rows if r[0] in names]
     policies = [make_policy(*row, **domain) for row in rows]
     return SyntheticPalette(policies=policies, prepares=compute_prepares(policies))
