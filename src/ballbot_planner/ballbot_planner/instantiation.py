@@ -434,6 +434,8 @@ class PolicyLibrary:
     origin: np.ndarray
     candidates: int                      # instances tried (lattice points on the map)
     rejected: dict[str, int]             # candidates failing each condition (may overlap)
+    pad: int                             # lattice steps of -1 around node_of in padded_nodes
+    padded_nodes: np.ndarray             # flat (B, T, Nj + 2 pad, Ni + 2 pad) node ids
     reverse: dict = field(repr=False, default_factory=dict)   # phase -> cell index tables
     timings: dict = field(default_factory=dict)                # s, build stages
 
@@ -494,20 +496,18 @@ class PolicyLibrary:
         if cells.size == 0:
             return np.zeros(0, np.int64)
         rows, cols = np.divmod(cells, self.grid.shape[1])
-        s = self.stride
+        s, P = self.stride, self.pad
         Ni, Nj = self.lattice_shape
+        plane = (Nj + 2 * P) * (Ni + 2 * P)
         found = []
         for b, block in enumerate(self.blocks):
-            indptr, tmpl, qrow, qcol = self.reverse[block.phase]
+            indptr, entry_offset = self.reverse[block.phase]
             rr, cc = rows - block.base[0], cols - block.base[1]
             key = np.mod(rr, s) * s + np.mod(cc, s)
             count = indptr[key + 1] - indptr[key]
-            cell_of = np.repeat(np.arange(cells.size), count)
-            entry = _expand_ranges(indptr[key], count)
-            gj = np.floor_divide(rr, s)[cell_of] - qrow[entry]
-            gi = np.floor_divide(cc, s)[cell_of] - qcol[entry]
-            ok = (gi >= 0) & (gi < Ni) & (gj >= 0) & (gj < Nj)
-            nodes = self.node_of[b, tmpl[entry[ok]], gj[ok], gi[ok]]
+            here = ((np.floor_divide(rr, s) + P) * (Ni + 2 * P) + np.floor_divide(cc, s) + P
+                    + b * len(self.templates) * plane)
+            nodes = self.padded_nodes[np.repeat(here, count) + entry_offset[_expand_ranges(indptr[key], count)]]
             found.append(nodes[nodes >= 0])
         found = np.concatenate(found).astype(np.int64)
         return np.unique(found) if unique else found
@@ -595,22 +595,25 @@ def _expand_ranges(start: np.ndarray, count: np.ndarray) -> np.ndarray:
     return np.repeat(start, count) + (np.arange(total) - offs)
 
 
-def _reverse_index(stencils: list[Stencil], stride: int):
-    """The cell index of one phase: a CSR over residues (drow mod s, dcol mod s) of
-    (template, drow div s, dcol div s), so cell c of a lattice block holds template t at
-    lattice point g iff c - base - s g is one of t's offsets."""
+def _reverse_index(stencils: list[Stencil], stride: int, pad: int, shape: tuple[int, int]):
+    """The cell index of one phase: a CSR over residues (drow mod s, dcol mod s) of the
+    entries (template t, offset o), each stored as its offset in the padded flat node
+    array, so cell c of a block holds t at lattice point g iff c - base - s g = o."""
+    Ni, Nj = shape
     parts = [(np.full(len(o), t), o) for t, o in enumerate(st.offsets() for st in stencils) if len(o)]
     if not parts:
-        z = np.zeros(0, np.int64)
-        return np.zeros(stride * stride + 1, np.int64), z, z, z
+        return np.zeros(stride * stride + 1, np.int64), np.zeros(0, np.int64)
     tmpl = np.concatenate([p[0] for p in parts])
     cells = np.concatenate([p[1] for p in parts])
     key = np.mod(cells[:, 0], stride) * stride + np.mod(cells[:, 1], stride)
     order = np.argsort(key, kind="stable")
     indptr = np.zeros(stride * stride + 1, np.int64)
     np.add.at(indptr, key + 1, 1)
-    return (np.cumsum(indptr), tmpl[order], np.floor_divide(cells[order, 0], stride),
-            np.floor_divide(cells[order, 1], stride))
+    q = np.floor_divide(cells[order], stride)
+    assert np.abs(q).max() + 2 <= pad, "pad too small for the cell index"
+    width = Ni + 2 * pad
+    offset = tmpl[order] * (Nj + 2 * pad) * width - q[:, 0] * width - q[:, 1]
+    return np.cumsum(indptr), offset
 
 
 def _union_stencils(per: dict[str, list[Stencil]], conditions) -> list[Stencil]:
@@ -742,7 +745,12 @@ def instantiate(palette, grid, config: LibraryConfig | None = None,
     node_of[bi, ti, gj, gi] = np.arange(bi.size, dtype=np.int32)
     lattice = np.stack([gi, gj], 1).astype(np.int64)
     shifts = np.array([blk.shift for blk in blocks])
-    reverse = {phase: _reverse_index(_union_stencils(templates.stencils(phase), conditions), s)
+    # the padded node array: every lattice index a look-up can form (a cell's candidates,
+    # a successor's end point) stays inside it, so look-ups need no bounds checks
+    P = max(reach, int(np.abs(templates.step).max(initial=0)) * s) // s + 3
+    padded = np.pad(node_of, ((0, 0), (0, 0), (P, P), (P, P)), constant_values=-1).ravel()
+    reverse = {phase: _reverse_index(_union_stencils(templates.stencils(phase), conditions), s, P,
+                                     (Ni, Nj))
                for phase in {blk.phase for blk in blocks}}
     t3 = time.perf_counter()
     return PolicyLibrary(
@@ -751,7 +759,7 @@ def instantiate(palette, grid, config: LibraryConfig | None = None,
         policy=templates.policy[ti], quarter_turns=templates.quarter_turns[ti],
         template=ti.astype(np.int64), block=bi.astype(np.int64), lattice=lattice,
         origin=shifts[bi] + (gmin + lattice) * d, candidates=int(on_map.sum()) * T,
-        rejected=rejected, reverse=reverse,
+        rejected=rejected, pad=P, padded_nodes=padded, reverse=reverse,
         timings={"templates": t1 - t0, "validity": t2 - t1, "index": t3 - t2})
 
 

@@ -22,6 +22,9 @@ time (or distance) of running i and every policy after it until the goal node st
   tree is reset to the base tree and only U is re-solved, by Dijkstra over U with a
   virtual source joined to each valid node of U at the cost of its best valid successor
   outside U: exactly the costs a tree from scratch gives, in time proportional to U.
+  Beyond the thesis, the default narrows U to the nodes whose cost really rises (a node
+  of U that keeps another optimal successor keeps its cost), which on a lattice, full of
+  paths of equal cost, is a small part of U.
 * ``SurveillancePlan``: a cyclic list of goals through constant-velocity trims, one tree
   per goal, checked so that each goal's node reaches the next goal.
 
@@ -85,6 +88,13 @@ class PolicyGraph:
     def predecessors(self, node: int) -> np.ndarray:
         return self.pred[self.pred_ptr[node]:self.pred_ptr[node + 1]]
 
+    def forward_matrix(self) -> csr_matrix:
+        """Row i lists i's successors (pattern only): fast row slicing for repairs."""
+        if "forward" not in self._reversed:
+            self._reversed["forward"] = csr_matrix(
+                (np.ones(self.succ.size, np.int8), self.succ, self.succ_ptr), shape=(self.size, self.size))
+        return self._reversed["forward"]
+
     def reversed_matrix(self, cost: str) -> csr_matrix:
         """Row j lists j's predecessors i with weight cost[i] (the Dijkstra graph)."""
         if cost not in self._reversed:
@@ -115,15 +125,14 @@ def _edges(library: PolicyLibrary) -> tuple[np.ndarray, np.ndarray]:
     """(succ_ptr, succ): every node's successors, from the template successors.
 
     Nodes of one (block, template) are consecutive ids in lattice order, so looking up
-    all their successors at once (one flat gather in a -1-padded copy of ``node_of``)
+    all their successors at once (one flat gather in the library's padded node array)
     yields the edges already sorted by source.
     """
     ptr, succ_t, step = _template_successors(library)
     B, T, Nj, Ni = library.node_of.shape
-    P = int(np.abs(step).max(initial=0))
-    padded = np.pad(library.node_of, ((0, 0), (0, 0), (P, P), (P, P)), constant_values=-1)
+    P = library.pad
     Njp, Nip = Nj + 2 * P, Ni + 2 * P
-    flat = padded.ravel()
+    flat = library.padded_nodes
     counts = np.zeros(library.size, np.int64)
     dsts = []
     for b in range(B):
@@ -273,13 +282,57 @@ def affected_nodes(order: np.ndarray, position: np.ndarray, size: np.ndarray,
     return np.unique(np.concatenate([order[slices], invalid[~in_tree]]))
 
 
-def repair_tree(graph: PolicyGraph, base: PolicyTree, U: np.ndarray,
-                valid: np.ndarray) -> PolicyTree:
+def _best_exits(graph: PolicyGraph, nodes: np.ndarray, cost: np.ndarray, node_cost: np.ndarray,
+                argmin: bool = True):
+    """For each node u of ``nodes``: min over its successors v of w_u + cost[v] (inf when
+    none is finite) and, with ``argmin``, the first successor reaching it (-1)."""
+    rows = graph.forward_matrix()[nodes]          # C++ row slice
+    ptr, dst = rows.indptr, rows.indices
+    count = np.diff(ptr)
+    exit_cost = cost[dst]
+    best = np.full(nodes.size, np.inf)
+    has = np.flatnonzero(count)
+    if has.size:
+        best[has] = np.minimum.reduceat(exit_cost, ptr[has])
+    best += node_cost[nodes]
+    if not argmin:
+        return best, None
+    src = np.repeat(np.arange(nodes.size), count)
+    at = np.flatnonzero(np.isfinite(exit_cost) & (exit_cost + node_cost[nodes][src] == best[src]))
+    first = at[np.flatnonzero(np.diff(src[at], prepend=-1))]      # src is sorted
+    arg = np.full(nodes.size, -1, np.int64)
+    arg[src[first]] = dst[first]
+    return best, arg
+
+
+def _reversed_subgraph(graph: PolicyGraph, nodes: np.ndarray, cost: str,
+                       init: np.ndarray) -> csr_matrix:
+    """The reversed graph on ``nodes`` (local ids 0..m-1: row v lists predecessors u with
+    weight w_u) plus a source m joined to each node at ``init`` (where finite): rows
+    sliced from the stored reversed matrix, columns outside ``nodes`` dropped."""
+    m = nodes.size
+    rows = graph.reversed_matrix(cost)[nodes]     # C++ row slice
+    local = np.full(graph.size, -1, np.int32)
+    local[nodes] = np.arange(m, dtype=np.int32)
+    col = local[rows.indices]
+    keep = col >= 0
+    kept = np.concatenate([[0], np.cumsum(keep, dtype=np.int64)])
+    reach = np.flatnonzero(np.isfinite(init))
+    indptr = np.append(kept[rows.indptr], kept[-1] + reach.size)
+    indices = np.concatenate([col[keep], reach.astype(np.int32)])
+    data = np.concatenate([rows.data[keep], init[reach]])
+    return csr_matrix((data, indices, indptr), shape=(m + 1, m + 1))
+
+
+def repair_tree(graph: PolicyGraph, base: PolicyTree, U: np.ndarray, valid: np.ndarray,
+                repoint: np.ndarray | None = None) -> PolicyTree:
     """Alg. 5.4: the base tree with the nodes ``U`` re-solved for ``valid`` (N,) bool.
 
-    Every node outside U keeps its base cost and successor (its base path avoids U). A
-    valid node of U starts from its best valid successor outside U; Dijkstra over U then
-    settles the rest (module doc).
+    Every node outside U keeps its base cost (its base path avoids U, or it has another
+    path of the same cost). A valid node of U starts from its best valid successor
+    outside U; Dijkstra over U then settles the rest (module doc). ``repoint``: nodes
+    outside U whose base successor is in U but whose cost does not change; they are
+    pointed at their best successor.
     """
     import time
     t0 = time.perf_counter()
@@ -289,33 +342,79 @@ def repair_tree(graph: PolicyGraph, base: PolicyTree, U: np.ndarray,
     nxt[U] = -1
     Uv = U[valid[U]]
     m = Uv.size
+    node_cost = graph.cost[base.cost]
     if m:
-        node_cost = graph.cost[base.cost]
-        count = graph.succ_ptr[Uv + 1] - graph.succ_ptr[Uv]
-        src = np.repeat(np.arange(m), count)
-        dst = graph.succ[_expand_ranges(graph.succ_ptr[Uv], count)].astype(np.int64)
-        w = node_cost[Uv][src]
-        exit_cost = w + cost[dst]            # inf unless dst is valid, outside U and reaches
-        init = np.full(m, np.inf)
-        np.minimum.at(init, src, exit_cost)
-        reach = np.isfinite(init)
-        first = np.flatnonzero(np.isfinite(exit_cost) & (exit_cost == init[src]))
-        init_next = np.full(m, -1, np.int64)
-        init_next[src[first[::-1]]] = dst[first[::-1]]
-        local = np.full(graph.size, -1, np.int64)
-        local[Uv] = np.arange(m)
-        inner = local[dst] >= 0
-        rows = np.concatenate([local[dst[inner]], np.full(int(reach.sum()), m)])
-        cols = np.concatenate([src[inner], np.flatnonzero(reach)])
-        data = np.concatenate([w[inner], init[reach]])
-        M = csr_matrix((data, (rows, cols)), shape=(m + 1, m + 1))
+        init, _ = _best_exits(graph, Uv, cost, node_cost, argmin=False)
+        M = _reversed_subgraph(graph, Uv, base.cost, init)
         dist, pred = dijkstra(M, directed=True, indices=m, return_predecessors=True)
         dist, pred = dist[:m], pred[:m]
-        ok = np.isfinite(dist)
+        ok = np.flatnonzero(np.isfinite(dist))
         cost[Uv[ok]] = dist[ok]
-        via = np.append(Uv, -1)[np.where(pred[ok] < 0, m, pred[ok])]
-        nxt[Uv[ok]] = np.where(pred[ok] == m, init_next[ok], via)
+        inner = ok[pred[ok] != m]
+        nxt[Uv[inner]] = Uv[pred[inner]]
+        exits = ok[pred[ok] == m]                  # leave U straight away
+        nxt[Uv[exits]] = _best_exits(graph, Uv[exits], cost, node_cost)[1]
+    if repoint is not None and repoint.size:
+        nxt[repoint] = _best_exits(graph, repoint, cost, node_cost)[1]
     return PolicyTree(base.goal, cost, nxt, base.cost, valid.copy(), time.perf_counter() - t0)
+
+
+class _TightEdges:
+    """The optimal edges of a base tree, for finding the nodes whose cost really rises.
+
+    An edge u -> v is *tight* when it lies on an optimal path: cost[u] = w_u + cost[v]
+    (relative tolerance 1e-12) with w_u > 0, or it is u's base-tree edge. Tight edges
+    form no cycle (cost falls along them, or they are tree edges). After some nodes
+    become invalid, a node keeps its cost iff some tight successor keeps its cost and is
+    valid; so the nodes that lose their last such successor, found level by level from
+    the invalid nodes back along tight edges, are exactly the ones to re-solve
+    (Ramalingam and Reps' dynamic shortest paths, 1996).
+    """
+
+    def __init__(self, graph: PolicyGraph, base: PolicyTree):
+        n = graph.size
+        cost, w = base.cost_to_goal, graph.cost[base.cost]
+        v = np.repeat(np.arange(n), np.diff(graph.pred_ptr))
+        u = graph.pred.astype(np.int64)
+        finite = np.flatnonzero(np.isfinite(cost[u]) & np.isfinite(cost[v]))
+        cu, cv = cost[u[finite]], cost[v[finite]]
+        tight = np.zeros(u.size, bool)
+        tight[finite] = (w[u[finite]] > 0) & (np.abs(cu - w[u[finite]] - cv) <= 1e-12 * np.maximum(1.0, cu))
+        tight |= base.next_to_goal[u] == v
+        keep = np.flatnonzero(tight)                  # grouped by v (CSC order)
+        self.ptr = np.zeros(n + 1, np.int64)
+        np.cumsum(np.bincount(v[keep], minlength=n), out=self.ptr[1:])
+        self.pred = u[keep]
+        self.count = np.bincount(u[keep], minlength=n)
+        child = np.flatnonzero(base.next_to_goal >= 0)
+        order = np.argsort(base.next_to_goal[child], kind="stable")
+        self.child_ptr = np.zeros(n + 1, np.int64)
+        np.cumsum(np.bincount(base.next_to_goal[child], minlength=n), out=self.child_ptr[1:])
+        self.child = child[order]
+
+    def affected(self, invalid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(nodes whose cost rises, invalid ones included; unaffected nodes whose base
+        successor is among them)."""
+        n = len(self.count)
+        hit = np.zeros(n, bool)
+        hit[invalid] = True
+        lost = np.zeros(n, np.int64)
+        parts, frontier = [invalid], invalid
+        while frontier.size:
+            c = self.ptr[frontier + 1] - self.ptr[frontier]
+            p = self.pred[_expand_ranges(self.ptr[frontier], c)]
+            p = p[~hit[p]]
+            if p.size == 0:
+                break
+            cand, k = np.unique(p, return_counts=True)
+            lost[cand] += k
+            frontier = cand[lost[cand] >= self.count[cand]]
+            hit[frontier] = True
+            parts.append(frontier)
+        A = np.concatenate(parts)
+        c = self.child_ptr[A + 1] - self.child_ptr[A]
+        kids = self.child[_expand_ranges(self.child_ptr[A], c)]
+        return A, kids[~hit[kids]]
 
 
 def _depth_first(tree: PolicyTree) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -364,13 +463,25 @@ class RepairResult:
 
 
 class Replanner:
-    """Dynamic replanning for one goal (Alg. 5.3, 5.4) on top of a base tree."""
+    """Dynamic replanning for one goal on top of a base tree (static map).
 
-    def __init__(self, graph: PolicyGraph, base: PolicyTree):
+    ``method="thesis"``: Alg. 5.3 (U = the base subtrees of the invalid nodes) and
+    Alg. 5.4 (Dijkstra over U). ``method="tight"`` (default): only the nodes whose cost
+    really rises are re-solved (``_TightEdges``); on a lattice most nodes of U have
+    another path of the same cost, so this touches far fewer. Both give the costs of a
+    tree from scratch.
+    """
+
+    METHODS = ("tight", "thesis")
+
+    def __init__(self, graph: PolicyGraph, base: PolicyTree, method: str = "tight"):
+        if method not in self.METHODS:
+            raise ValueError(f"method must be one of {self.METHODS}, got {method!r}")
         self.graph = graph
         self.base = base
         self.tree = base
-        self._tour = None
+        self.method = method
+        self._prep = None
 
     def update(self, valid: np.ndarray) -> RepairResult:
         """The tree for node validity ``valid`` (N,) bool (a subset of the base's)."""
@@ -382,11 +493,15 @@ class Replanner:
         if newly_invalid.size == 0 and newly_valid.size == 0:
             return RepairResult(self.tree, newly_invalid, newly_valid, np.zeros(0, np.int64),
                                 time.perf_counter() - t0)
-        if self._tour is None:
-            self._tour = _depth_first(self.base)
+        if self._prep is None:
+            self._prep = (_TightEdges(self.graph, self.base) if self.method == "tight"
+                          else _depth_first(self.base))
         invalid = np.flatnonzero(self.base.valid & ~valid)
-        U = affected_nodes(*self._tour, invalid)
-        self.tree = repair_tree(self.graph, self.base, U, valid)
+        if self.method == "tight":
+            U, repoint = self._prep.affected(invalid)
+        else:
+            U, repoint = affected_nodes(*self._prep, invalid), None
+        self.tree = repair_tree(self.graph, self.base, U, valid, repoint)
         return RepairResult(self.tree, newly_invalid, newly_valid, U, time.perf_counter() - t0)
 
 

@@ -154,7 +154,8 @@ def _random_obstacle_cells(lib, rng, boxes):
 
 
 def test_repaired_tree_equals_a_tree_from_scratch_on_200_random_maps():
-    """Property test: random rooms, goals and sequences of new obstacle sets."""
+    """Property test: random rooms, goals and sequences of new obstacle sets, both
+    replanning methods (the thesis's Alg. 5.3/5.4 and the narrowed affected set)."""
     templates = build_templates(small_palette().policies, config())
     rng = np.random.default_rng(2012)
     checked = 0
@@ -165,17 +166,21 @@ def test_repaired_tree_equals_a_tree_from_scratch_on_200_random_maps():
             continue
         graph = build_graph(lib)
         cost = "time" if seed % 2 else "length"
-        replanner = Replanner(graph, build_tree(graph, int(rng.choice(rest)), cost=cost))
+        base = build_tree(graph, int(rng.choice(rest)), cost=cost)
+        replanners = [Replanner(graph, base, m) for m in Replanner.METHODS]
         for _ in range(3):
             cells = _random_obstacle_cells(lib, rng, int(rng.integers(1, 4)))
             valid = np.ones(lib.size, bool)
             valid[lib.nodes_covering(cells)] = False
-            valid[replanner.base.goal] = True
-            result = replanner.update(valid)
-            scratch = build_tree(graph, replanner.base.goal, valid, cost)
-            np.testing.assert_allclose(result.tree.cost_to_goal, scratch.cost_to_goal,
-                                       rtol=1e-12, atol=1e-12)
-            assert_consistent_tree(graph, result.tree)
+            valid[base.goal] = True
+            scratch = build_tree(graph, base.goal, valid, cost)
+            for replanner in replanners:
+                result = replanner.update(valid)
+                np.testing.assert_allclose(result.tree.cost_to_goal, scratch.cost_to_goal,
+                                           rtol=1e-12, atol=1e-12)
+                assert_consistent_tree(graph, result.tree)
+            tight, thesis = (r.update(valid).affected for r in replanners)
+            assert set(tight.tolist()) <= set(thesis.tolist())
             checked += 1
     assert checked >= 3 * 190
 
@@ -207,7 +212,7 @@ def test_large_random_map_repair_is_exact_and_touches_only_the_affected_nodes():
     graph = build_graph(lib)
     goal = goal_node(lib, (6.0, 6.0)) if lib.nodes_containing([6, 6, 0, 0], "goal").size else \
         int(np.flatnonzero(lib.kind() == "rest")[0])
-    rep = Replanner(graph, build_tree(graph, goal))
+    rep = Replanner(graph, build_tree(graph, goal), "thesis")
     rng = np.random.default_rng(0)
     cells = _random_obstacle_cells(lib, rng, 2)
     valid = np.ones(lib.size, bool)
