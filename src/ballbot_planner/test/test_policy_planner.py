@@ -108,3 +108,18 @@ def test_surveillance_trees_are_repaired_together():
     for k, node in enumerate(plan.goal_nodes):
         scratch = build_tree(planner.graph, node, planner.valid)
         np.testing.assert_allclose(planner.tree_for(k).cost_to_goal, scratch.cost_to_goal, rtol=1e-12)
+
+
+def test_plot_draws_the_vector_field_of_the_tree(tmp_path):
+    import matplotlib.image as mpimg
+    from ballbot_planner.graph_plot import _rest_field, plot_map_policy_tree
+    out = plot_map_policy_tree(small_palette(), lab_like_map(), tmp_path / "lab.png", goal=(2.0, 2.0))
+    image = mpimg.imread(out)
+    assert image.shape[0] > 400 and image.shape[1] > 400
+    planner = PolicyPlanner.from_config(small_palette(), lab_like_map())
+    tree = planner.set_goal((2.0, 2.0))
+    first = _rest_field(planner.library, tree)
+    assert first and all(np.isfinite(tree.cost_to_goal[n]) for n in first)
+    for n in first:       # the arrow at a point is the best policy a robot at rest there can start
+        xy = planner.library.start_state(n)[:2]
+        assert n == planner.best_start([xy[0], xy[1], 0.0, 0.0])
