@@ -55,14 +55,15 @@ def measure(sim_seconds: float, workdir: Path, timeout: float = 600.0) -> dict:
     import rclpy
     from ballbot_bringup import bagio
     from ballbot_bringup.launcher import Launch
-    from ballbot_common.publication_counter import parse_publication_counts
+    from ballbot_common.node_main import read_counts
 
     workdir = Path(workdir)
     bag, logs = workdir / "bag", workdir / "logs"
     context = rclpy.Context()
     rclpy.init(context=context)
+    counts_dir = workdir / "counts"
     launch = Launch("sim", {"lockstep": "true", "legs_down": "false", "record": str(bag)},
-                    log_dir=logs, echo=None)
+                    log_dir=logs, echo=None, counts_dir=counts_dir)
     try:
         node, now = _sim_clock(context)
         w0 = time.monotonic()
@@ -79,27 +80,19 @@ def measure(sim_seconds: float, workdir: Path, timeout: float = 600.0) -> dict:
         codes = launch.stop()
         context.try_shutdown()
     published: dict[str, int] = {}
-    interrupted: dict[str, int] = {}
-    by_node: dict[str, dict[str, int]] = {}
-    for spec in launch.nodes:
-        text = (logs / f"{spec.name}.log").read_text()
-        cut: dict = {}
-        counts = parse_publication_counts(text, cut)
-        if not counts:
-            raise AssertionError(f"{spec.name} printed no publication counts; log tail:\n"
-                                 + text[-2000:])
-        for name, topics in counts.items():
-            by_node[name] = topics
-            for topic, n in topics.items():
-                published[topic] = published.get(topic, 0) + n
-            for topic, n in cut[name].items():
-                interrupted[topic] = interrupted.get(topic, 0) + n
+    by_node = read_counts(counts_dir)
+    missing = sorted({s.name for s in launch.nodes} - {n.strip("/") for n in by_node})
+    if missing:
+        raise AssertionError(f"no publication counts from {missing} (in {counts_dir})")
+    for topics in by_node.values():
+        for topic, n in topics.items():
+            published[topic] = published.get(topic, 0) + n
     info = bagio.bag_info(bag)
     recorded = {t.name: t.count for t in info.topics}
     lost = {t: n - recorded.get(t, 0) for t, n in published.items() if recorded.get(t, 0) < n}
     extra = {t: recorded.get(t, 0) - n for t, n in published.items()
              if recorded.get(t, 0) > n}
-    return {"published": published, "recorded": recorded, "interrupted": interrupted,
+    return {"published": published, "recorded": recorded,
             "lost": lost, "extra": extra, "by_node": by_node, "codes": codes,
             "sim_s": sim, "wall_s": wall, "startup_s": w1 - w0, "bag": str(bag)}
 
@@ -118,8 +111,6 @@ def run(quick: bool = False) -> list[dict]:
             f"{len(r['published'])} topics")
     if r["lost"]:
         note += f"; lost per topic {r['lost']}"
-    if r["interrupted"]:
-        note += f"; publish() calls cut short (a bug) {r['interrupted']}"
     return [
         {"metric": f"{name}.lost_messages", "value": sum(r["lost"].values()), "unit": "msgs",
          "target": 0, "better": "lower", "note": note},

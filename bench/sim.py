@@ -62,10 +62,11 @@ class _Controller:
 
 
 def _no_ros(model: str, seconds: float) -> tuple[float, float, float, str]:
-    from ballbot_hw_sim.simulator import Simulator, default_config
+    from ballbot_hw_sim.sim_config import sim_config
+    from ballbot_hw_sim.simulator import Simulator
 
     t0 = time.perf_counter()
-    sim = Simulator(default_config({"model": model, "initial.legs_down": False,
+    sim = Simulator(sim_config({"model": model, "initial.legs_down": False,
                                     "initial.pitch": 0.01}))
     build = time.perf_counter() - t0
     ctrl = _Controller(sim.model)
@@ -87,7 +88,8 @@ def _no_ros(model: str, seconds: float) -> tuple[float, float, float, str]:
     t0 = time.perf_counter()
     for _ in range(periods):
         sim.set_ball_currents([0.5, 0.5, -0.5, -0.5])
-        sim.step(sim.substeps)
+        for _ in range(sim.substeps):
+            sim.step_physics()
     physics = ticks / sim.physics_rate / (time.perf_counter() - t0)
     return full, full_cpu, physics, build, note
 

@@ -2,7 +2,7 @@
 
 ``Launch("sim", lockstep, legs_down:=false, record:=DIR)`` balancing for ~20 simulated
 seconds, stopped like Ctrl-C; each node prints its per-topic publish() counts on
-shutdown (ballbot_common.publication_counter) and every topic of the bag must hold
+shutdown (ballbot_common.node_main, BALLBOT_COUNTS_DIR) and every topic of the bag must hold
 exactly that many messages: the nodes stop gracefully (ballbot_common.node_main: the
 executor stops, every publisher waits until its messages are acknowledged, then the
 counts are printed), so even what hw_sim published in the very tick the SIGINT came
@@ -31,13 +31,12 @@ def _bench():
 @pytest.mark.graph
 def test_recording_loses_no_message(tmp_path):
     from ballbot_bringup.bagio import BagReader
-    from ballbot_common.node_params import node_defaults
+    from ballbot_dynamics.config import node_defaults
 
     r = _bench().measure(SIM_SECONDS, tmp_path, timeout=240.0)
     assert r["sim_s"] >= SIM_SECONDS
     assert all(code == 0 for code in r["codes"].values()), r["codes"]
-    published, recorded, cut = r["published"], r["recorded"], r["interrupted"]
-    assert not cut, f"publish() calls cut short: {cut}"
+    published, recorded = r["published"], r["recorded"]
     # the control loop topics really flowed: ~200 Hz for the whole run, the clock at
     # hw_sim's clock_rate (0: every control period)
     for topic in ("/imu/data", "/ballbot_state", "/ball_motor_cmd",

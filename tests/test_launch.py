@@ -75,30 +75,21 @@ def _assert_launch_stops_cleanly(args: list[str], processes: list[str]) -> None:
             proc.kill()
 
 
-def test_sigterm_stops_everything():
-    _assert_launch_stops_cleanly(["lockstep:=false"],
-                                 [spec.executable for spec in graph.describe("sim")[0]])
+def _processes(specs) -> list[str]:
+    return [name for name, _ in graph.processes(specs)]
 
 
-def _assert_composed_launch(option: str, host: str, hosted: set) -> None:
-    """compose:=OPTION: ``host`` runs the ``hosted`` nodes in one process; every other
-    node keeps its own (time runs in lockstep only if every controller answers)."""
-    specs = graph.describe("sim", {"compose": option})[0]
-    assert {s.executable for s in specs if s.host} == hosted
-    _assert_launch_stops_cleanly([f"compose:={option}", "lockstep:=true", "legs_down:=false"],
-                                 [s.executable for s in specs if not s.host] + [host])
-
-
-def test_compose_hosts_the_balancing_nodes_in_one_process():
-    _assert_composed_launch("true", graph.CONTROL_HOST, set(graph.CONTROLLERS))
-
-
-def test_compose_all_runs_hw_sim_and_the_controllers_in_one_container():
-    _assert_composed_launch("all", graph.CONTAINER[1], {"hw_sim", *graph.CONTROLLERS})
+@pytest.mark.parametrize("compose", ["all", "true", "false"])
+def test_each_layout_comes_up_and_sigterm_stops_everything(compose):
+    """The default (compose:=all: hw_sim and the controllers in one container), the
+    controllers composed, and one process per node."""
+    specs = graph.describe("sim", {"compose": compose})[0]
+    _assert_launch_stops_cleanly([f"compose:={compose}", "lockstep:=true", "legs_down:=false"],
+                                 _processes(specs))
 
 
 def test_dead_node_is_named_and_fails_the_launch():
-    proc = start_launch()
+    proc = start_launch("compose:=false")
     try:
         wait_for_line(proc, "nodes up", timeout=90)
         victim = next(pid for pid, exe in our_node_processes().items()

@@ -13,8 +13,6 @@ NODES = {
     "yaw_controller": "ballbot_control.nodes.yaw_controller:main",
     "leg_controller": "ballbot_control.nodes.leg_controller:main",
     "arm_controller": "ballbot_control.nodes.arm_controller:main",
-    # optional: the five balancing nodes in one process (not a CONTRACT executable)
-    "control_stack": "ballbot_control.nodes.control_stack:main",
 }
 
 setup(

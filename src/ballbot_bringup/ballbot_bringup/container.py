@@ -1,12 +1,12 @@
 """``container NODE [NODE ...] [--ros-args ...]``: several ballbot nodes in one process.
 
-The nodes share one executor and deliver their messages to each other in-process
-(``ballbot_common.intra_process``: no serialization, no DDS round trip), like nodes
-loaded into an rclcpp component container with intra-process communication. Each node
-keeps its name, topics and parameters; address a parameter to one node by name, as
-``./ballbot launch ... compose:=all`` does (``-p hw_sim:control_rate:=500``). The
-``compose:=all`` deployment runs hw_sim and the balancing controllers this way: the
-ros2_control layout, hardware interface and controllers in one real-time process.
+The one host of composed nodes. They share one executor and hand each other their
+messages in-process (``ballbot_common.node``), like nodes loaded into an rclcpp
+component container with intra-process communication; each keeps its name, topics and
+parameters (address a parameter to one node by name: ``-p hw_sim:control_rate:=500``,
+or give a params file keyed by node name). The default launch layout
+(``compose:=all``) runs hw_sim and the controllers this way: the ros2_control layout,
+hardware interface and controllers in one real-time process.
 """
 from __future__ import annotations
 

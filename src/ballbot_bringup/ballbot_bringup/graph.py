@@ -22,11 +22,9 @@ class NodeSpec:
     executable: str
     params: dict[str, Any] = field(default_factory=dict)
     remaps: dict[str, str] = field(default_factory=dict)
-    #: "" = the node runs as its own executable; else the executable that hosts it
-    #: with others in one process (``control_stack``, ``container``) ...
+    #: "" = the node runs as its own executable; else the process (the ``container``
+    #: host) it shares with the other nodes of that name
     host: str = ""
-    #: ... of this package ("" = the node's own package)
-    host_package: str = ""
 
     @property
     def name(self) -> str:
@@ -75,10 +73,13 @@ def _map_name(text: str) -> str:
 
 
 def _compose(text: str) -> str:
-    """compose:= false | true | all -> "" | "control" | "all"."""
+    """compose:= all | true | false -> "all" | "control" | ""."""
     if text.strip().lower() == "all":
         return "all"
-    return "control" if _bool(text) else ""
+    try:
+        return "control" if _bool(text) else ""
+    except ValueError:
+        raise ValueError(f"expected all, true or false, got {text!r}") from None
 
 
 #: Launch options shared by every description: name -> Option.
@@ -89,20 +90,16 @@ OPTIONS: dict[str, Option] = {
                    _rate),
     "lockstep": Option("false", "true: the simulation advances only when every controller "
                        "has answered the control period (deterministic)", _bool),
-    "pace": Option("0", "with lockstep:=true, at most this many simulated seconds per wall "
-                   "second (0: as fast as the graph runs)", lambda s: _non_negative(s, "pace")),
     "legs_down": Option("true", "start at rest on the legs (false: start balancing)", _bool),
     "record": Option("", "record every topic to this rosbag2 (MCAP) directory"),
-    "compose": Option("false", "true: the five balancing controllers in one process "
-                      "(ballbot_control control_stack); all: hw_sim and every controller "
-                      "in one process (ballbot_bringup container). One executor, the same "
-                      "nodes and topics, messages between them delivered in-process",
-                      _compose),
+    "compose": Option("all", "all (the default, the real-time layout): hw_sim and the "
+                      "controllers in one process, as on the robot's real-time computer; "
+                      "true: the controllers in one process, hw_sim in its own; false: one "
+                      "process per node. The same nodes, topics and parameters in every "
+                      "layout; nodes of one process hand each other their messages", _compose),
 }
 
-#: the executable that hosts the balancing controllers with compose:=true
-CONTROL_HOST = "control_stack"
-#: (package, executable) hosting hw_sim and the controllers with compose:=all
+#: (package, executable) of the host of composed nodes
 CONTAINER = ("ballbot_bringup", "container")
 
 
@@ -128,20 +125,16 @@ def parse_options(pairs: dict[str, str]) -> dict[str, Any]:
 def _graph(model: str, arms: bool, options: dict[str, Any]) -> list[NodeSpec]:
     rate = options["rate"]
     compose = options["compose"]
-    in_container = {"host": CONTAINER[1], "host_package": CONTAINER[0]} if compose == "all" else {}
-    nodes = [
-        NodeSpec("ballbot_hw_sim", "hw_sim", {
-            "model": model, "map": options["map"], "lockstep": options["lockstep"],
-            "lockstep_pace": options["pace"], "control_rate": rate, "initial.legs_down": options["legs_down"]},
-            **in_container),
-        NodeSpec("ballbot_hw_sim", "map_server", {"map": options["map"]}),
-    ]
+    hosted = {"host": CONTAINER[1]} if compose else {}
     controllers = CONTROLLERS + (("arm_controller",) if arms else ())
-    for exe in controllers:
-        host = {"host": CONTROL_HOST} if compose == "control" and exe in CONTROLLERS else in_container
-        nodes.append(NodeSpec("ballbot_control", exe, {"control_rate": rate, "model": model},
-                              **host))
-    nodes.append(NodeSpec("ballbot_planner", "shape_planner", {}))
+    nodes = [NodeSpec("ballbot_hw_sim", "hw_sim", {
+        "model": model, "map": options["map"], "lockstep": options["lockstep"],
+        "control_rate": rate, "initial.legs_down": options["legs_down"]},
+        **(hosted if compose == "all" else {}))]
+    nodes += [NodeSpec("ballbot_control", exe, {"control_rate": rate, "model": model}, **hosted)
+              for exe in controllers]
+    nodes += [NodeSpec("ballbot_hw_sim", "map_server", {"map": options["map"]}),
+              NodeSpec("ballbot_planner", "shape_planner", {})]
     return nodes
 
 
@@ -178,10 +171,7 @@ def param_text(value) -> str:
 def host_command(specs: list[NodeSpec]) -> tuple[str, str, list[str]]:
     """(package, executable, arguments before ``--ros-args``) of the process hosting
     ``specs`` (one host's nodes, ``processes``): the container is told which nodes."""
-    first = specs[0]
-    package = first.host_package or first.package
-    names = [s.name for s in specs] if (package, first.host) == CONTAINER else []
-    return package, first.host, names
+    return CONTAINER[0], CONTAINER[1], [s.name for s in specs]
 
 
 def override_args(spec: NodeSpec, scoped: bool = False) -> list[str]:
@@ -219,7 +209,7 @@ def with_params(node: NodeSpec, params: dict[str, Any]) -> NodeSpec:
     :func:`describe` does (an int for an int parameter, a float for a float one; a
     parameter the node does not declare is refused)."""
     spec = NodeSpec(node.package, node.executable, {**node.params, **params},
-                    dict(node.remaps), node.host, node.host_package)
+                    dict(node.remaps), node.host)
     _coerce_to_declared(spec)
     return spec
 
@@ -228,7 +218,7 @@ def _coerce_to_declared(node: NodeSpec) -> None:
     """Give each override the type the node declares (a rate of 200 for an int
     parameter, 200.0 for a float one): rclpy refuses a parameter of another type.
     Parameters the node does not declare are a bug in this file: refuse them."""
-    from ballbot_common.node_params import node_defaults
+    from ballbot_dynamics.config import node_defaults
     try:
         declared = node_defaults(node.package, node.executable)
     except (FileNotFoundError, ValueError):

@@ -1,18 +1,21 @@
-"""Run hw_sim + the control nodes as real processes and observe them (scenarios, bench, tests).
+"""Run hw_sim + the control nodes as real processes and observe them (graph tests, benches).
 
 ``GraphRun`` starts nodes of the ``sim`` (or, with ``arms=True``, ``sim_arms``) launch
 description (:mod:`ballbot_bringup.graph`, the one source of launch descriptions) with
 the command lines of :mod:`ballbot_bringup.launcher` (each node's package
 ``config/<node>.yaml`` plus the description's overrides and this run's, typed as the
 node declares them) in a ``ballbot_bringup.processes.ProcessGroup``: hw_sim and the
-balancing controllers (``stack=True``: those five in one ``control_stack`` process),
-the arm controller with ``arms=True``, shape_planner with ``planner=True``; no
-map_server. An in-process rclpy observer node records the simulator's ground truth
-(``ground_truth/state``), the estimate (``ballbot_state``), ``hw_sim/status``,
-``mode`` and ``diagnostics``, and calls ``set_mode``, ``hw_sim/apply_disturbance``,
-publishes ``cmd_vel``, ``heading_cmd``, ``arm_trajectory``. Nothing here feeds the
-controllers: it only watches and commands through the public interfaces.
-:func:`graph_run_processes` (no rclpy) gives the command lines a run would start.
+controllers in the layout ``compose`` names (the description's option: ``all``, one
+container process; ``true``, the controllers in one and hw_sim in its own; ``false``,
+one process per node), the arm controller with ``arms=True``, shape_planner with
+``planner=True``; no map_server. An in-process rclpy observer node records the
+simulator's ground truth (``ground_truth/state``), the estimate (``ballbot_state``),
+``hw_sim/status``, ``mode`` and ``diagnostics``, and calls ``set_mode``,
+``hw_sim/apply_disturbance``, publishes ``cmd_vel``, ``heading_cmd``,
+``arm_trajectory``. Nothing here feeds the controllers: it only watches and commands
+through the public interfaces. :func:`graph_run_processes` (no rclpy) gives the command
+lines a run would start. Most scenarios run faster and exactly in the one-process
+closed loop (``ballbot_bringup.closed_loop``); this is for what must cross processes.
 """
 from __future__ import annotations
 
@@ -25,36 +28,38 @@ from pathlib import Path
 import numpy as np
 
 from . import graph
-from .launcher import node_argv, process_argvs
+from .launcher import process_argvs
 
 CONTROLLERS = graph.CONTROLLERS
 
 
 def _physics_rate(rate: float) -> int:
     control = int(round(rate))
-    return 1000 if control in (100, 200, 500, 1000) else control * 5
+    return 1000 if 1000 % control == 0 else control * 5
 
 
 def graph_run_processes(rate: float = 200.0, lockstep: bool = True,
                         model: str = "ballbot_3d", legs_down: bool = False,
                         arms: bool = False, seed: int = 0, hw_params: dict | None = None,
-                        node_params: dict | None = None, controllers=CONTROLLERS,
-                        compose: str = "false", planner: bool = False,
-                        record_states: bool = False) -> list[tuple[str, list[str]]]:
+                        node_params: dict | None = None, compose: str = "all",
+                        planner: bool = False, record_states: bool = False
+                        ) -> list[tuple[str, list[str]]]:
     """(process name, argv) of the processes a :class:`GraphRun` starts, in start order
-    (hw_sim last, unless ``compose="all"`` hosts it with the controllers). ``compose``
-    is the description's option (false, true: the five controllers in one process, all:
-    hw_sim and the controllers in one). ``hw_params``: hw_sim overrides;
-    ``node_params``: {executable: overrides}. Overrides are typed like the launcher's;
-    undeclared ones are refused. ``record_states`` (the observer records ground truth):
-    in lockstep hw_sim starts once that subscription is there."""
+    (hw_sim last when it has its own process: it starts time once the others are up).
+    ``hw_params``: hw_sim overrides; ``node_params``: {executable: overrides}, typed
+    like the launcher's (undeclared ones are refused). ``record_states``: in lockstep,
+    tick 0 waits for the observer's ground-truth subscription."""
     description = "sim_arms" if arms else "sim"
     specs, options = graph.describe(description, {
         "rate": repr(float(rate)), "lockstep": "true" if lockstep else "false",
         "legs_down": "true" if legs_down else "false", "compose": str(compose)})
     node_params = node_params or {}
-    by_name = {}
+    wanted = {"hw_sim", *CONTROLLERS, *(["arm_controller"] if arms else []),
+              *(["shape_planner"] if planner else [])}
+    chosen = []
     for spec in specs:
+        if spec.name not in wanted:
+            continue
         extra = dict(node_params.get(spec.name, {}))
         if "model" in spec.params:
             extra.setdefault("model", model)
@@ -62,26 +67,15 @@ def graph_run_processes(rate: float = 200.0, lockstep: bool = True,
             extra = {"physics_rate": _physics_rate(rate), "seed": seed,
                      "initial.x": 0.0, "initial.y": 0.0,
                      "use_sim_time": False,      # hw_sim makes the time
+                     **({"lockstep_start_subscribers": ["joint_states", "ground_truth/state"],
+                         "lockstep_start_timeout": 60.0} if lockstep and record_states else {}),
                      **extra, **(hw_params or {})}
-            if lockstep and record_states:
-                # lockstep starts once the observer takes ground truth: a run is
-                # recorded from its first tick however slow discovery is
-                extra = {"lockstep_start_with_observer": True, "lockstep_start_timeout": 60.0,
-                         **extra}
-        by_name[spec.name] = graph.with_params(spec, extra)
-    wanted = list(controllers) + (["arm_controller"] if arms else [])
-    if planner:
-        wanted.append("shape_planner")
-    unknown = [n for n in wanted if n not in by_name]
+        chosen.append(graph.with_params(spec, extra))
+    unknown = sorted(set(node_params) - {s.name for s in chosen})
     if unknown:
-        raise ValueError(f"not nodes of the {description} description: {unknown}")
-    if options["compose"]:
-        wanted = list(dict.fromkeys(list(CONTROLLERS) + wanted))   # the host runs all five
-    if by_name["hw_sim"].host:
-        return process_argvs([by_name["hw_sim"]] + [by_name[name] for name in wanted])
-    processes = process_argvs([by_name[name] for name in wanted])
-    processes.append(("hw_sim", node_argv(by_name["hw_sim"])))
-    return processes
+        raise ValueError(f"not nodes of this run: {unknown}")
+    own = [s for s in chosen if s.name == "hw_sim" and not s.host]
+    return process_argvs([s for s in chosen if s not in own] + own)
 
 
 @dataclass
@@ -123,9 +117,8 @@ class GraphRun:
     def __init__(self, rate: float = 200.0, lockstep: bool = True, model: str = "ballbot_3d",
                  legs_down: bool = False, arms: bool = False, seed: int = 0,
                  hw_params: dict | None = None, node_params: dict | None = None,
-                 controllers=CONTROLLERS, log_dir: Path | None = None, echo=None,
-                 compose: str = "false", planner: bool = False,
-                 record_states: bool = True):
+                 log_dir: Path | None = None, echo=None, compose: str = "all",
+                 planner: bool = False, record_states: bool = True):
         import rclpy
         from ballbot_common.executor import make_executor
 
@@ -133,7 +126,7 @@ class GraphRun:
 
         # the command lines first: a bad override fails before anything starts
         processes = graph_run_processes(rate, lockstep, model, legs_down, arms, seed,
-                                        hw_params, node_params, controllers, compose, planner,
+                                        hw_params, node_params, compose, planner,
                                         record_states)
         self.rate = float(rate)
         self.group = ProcessGroup(log_dir=log_dir, echo=echo)

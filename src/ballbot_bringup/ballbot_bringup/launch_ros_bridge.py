@@ -1,14 +1,31 @@
-"""launch_ros form of the descriptions in ballbot_bringup.graph (apt-installed ROS 2).
+"""launch_ros form of the descriptions in ballbot_bringup.graph (``ros2 launch``).
 
-Imported only by the files in launch/ under ``ros2 launch``; the launch and
-launch_ros packages are not on PyPI, so ``./ballbot launch`` uses its own launcher.
+Imported only by the files in launch/ under ``ros2 launch``; the launch and launch_ros
+packages are not on PyPI, so ``./ballbot launch`` uses its own launcher
+(``ballbot_bringup.launcher``). Both start the same processes with the same parameters:
+each node's package defaults file, then its overrides from the launch arguments. For a
+process hosting several nodes, the overrides go in one more params file keyed by node
+name, after the defaults files (launch_ros passes ``ros_arguments`` before the
+``--params-file`` arguments, where the defaults would win).
 """
 
 from __future__ import annotations
 
 import os
+import tempfile
+
+import yaml
 
 from . import graph
+
+
+def overrides_file(specs: list[graph.NodeSpec], folder: str) -> str:
+    """A params file ``{node: {ros__parameters: overrides}}`` for ``specs``."""
+    tree = {s.name: {"ros__parameters": dict(s.params)} for s in specs if s.params}
+    fd, path = tempfile.mkstemp(prefix="ballbot_overrides_", suffix=".yaml", dir=folder)
+    with os.fdopen(fd, "w") as stream:
+        yaml.safe_dump(tree, stream)
+    return path
 
 
 def generate_for(name: str):
@@ -18,27 +35,26 @@ def generate_for(name: str):
     from launch.substitutions import LaunchConfiguration
     from launch_ros.actions import Node
 
+    def defaults(spec):
+        package, rel = spec.params_file
+        path = os.path.join(get_package_share_directory(package), rel)
+        return [path] if os.path.exists(path) else []
+
     def nodes(context):
         pairs = {key: LaunchConfiguration(key).perform(context) for key in graph.OPTIONS}
         specs, options = graph.describe(name, pairs)
+        folder = tempfile.mkdtemp(prefix="ballbot_launch_")
         actions = []
-
-        def defaults(spec):
-            package, rel = spec.params_file
-            path = os.path.join(get_package_share_directory(package), rel)
-            return [path] if os.path.exists(path) else []
-
         for _process, hosted in graph.processes(specs):
             spec = hosted[0]
             if spec.host:
-                # several nodes in one process: every node's defaults file (each keyed
-                # by its node name) and its overrides addressed to it by name
                 files = [f for s in hosted for f in defaults(s)]
-                overrides = [arg for s in hosted for arg in graph.override_args(s, scoped=True)]
                 package, executable, names = graph.host_command(hosted)
-                actions.append(Node(package=package, executable=executable,
-                                    arguments=names, parameters=files,
-                                    ros_arguments=overrides, output="screen"))
+                remaps = [arg for s in hosted for arg in graph.override_args(
+                    graph.NodeSpec(s.package, s.executable, {}, s.remaps), scoped=True)]
+                actions.append(Node(package=package, executable=executable, arguments=names,
+                                    parameters=files + [overrides_file(hosted, folder)],
+                                    ros_arguments=remaps, output="screen"))
                 continue
             actions.append(Node(package=spec.package, executable=spec.executable,
                                 name=spec.name, parameters=defaults(spec) + [spec.params],
@@ -46,7 +62,7 @@ def generate_for(name: str):
         if options["record"]:
             actions.append(ExecuteProcess(
                 cmd=["python3", "-m", "ballbot_bringup.bag", "record", "-o", options["record"]],
-                output="screen"))
+                name="recorder", output="screen"))
         return actions
 
     arguments = [DeclareLaunchArgument(key, default_value=opt.default, description=opt.help)

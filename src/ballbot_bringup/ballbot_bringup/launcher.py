@@ -22,7 +22,8 @@ from . import graph
 from .ament import NotFoundError, find_executable, package_share
 from .processes import ChildDied, ProcessGroup
 
-WAIT_FOR_SUBSCRIBER_ENV = "BALLBOT_WAIT_FOR_SUBSCRIBER"  # publication_counter.WAIT_ENV
+WAIT_FOR_SUBSCRIBER_ENV = "BALLBOT_WAIT_FOR_SUBSCRIBER"  # ballbot_common.node.WAIT_ENV
+COUNTS_ENV = "BALLBOT_COUNTS_DIR"                        # ballbot_common.node_main.COUNTS_ENV
 
 
 def node_argv(spec: graph.NodeSpec) -> list[str]:
@@ -36,10 +37,9 @@ def node_argv(spec: graph.NodeSpec) -> list[str]:
 
 
 def composed_argv(specs: list[graph.NodeSpec]) -> list[str]:
-    """The command line of one executable hosting several nodes (ballbot_control's
-    ``control_stack``, ballbot_bringup's ``container``): each node's params file,
-    overrides and remaps addressed to it by name (``-p node:key:=value``), so every
-    node gets what ``node_argv`` gives it."""
+    """The command line of the ``container`` hosting several nodes: each node's params
+    file, overrides and remaps addressed to it by name (``-p node:key:=value``, after
+    the params files: they win), so every node gets what ``node_argv`` gives it."""
     package, executable, names = graph.host_command(specs)
     argv = [str(find_executable(package, executable)), *names, "--ros-args"]
     for spec in specs:
@@ -88,8 +88,9 @@ class Launch:
     """A running launch description (also used by the demo and the tests)."""
 
     def __init__(self, name: str, pairs: dict[str, str] | None = None,
-                 log_dir: Path | None = None, echo=sys.stdout):
+                 log_dir: Path | None = None, echo=sys.stdout, counts_dir: Path | None = None):
         self.name = name
+        self.counts_dir = counts_dir      # each node writes its publication counts here
         self.nodes, self.options = graph.describe(name, pairs)
         self.group = ProcessGroup(log_dir=log_dir, echo=echo)
         # The recorder has a group of its own: it starts first (DDS drops what is
@@ -97,7 +98,7 @@ class Launch:
         # nodes' final messages). While recording, DDS discovery must not lose the
         # nodes' first messages either: each publisher's first publish() waits until
         # the recorder's subscription is discovered (ballbot_common.
-        # publication_counter); and the source (hw_sim) stops first, so the others
+        # ballbot_common.node); and the source (hw_sim) stops first, so the others
         # are idle, their last answers delivered, when they are stopped. Each node's
         # stop is graceful (ballbot_common.node_main): it waits until its messages
         # are acknowledged before it leaves the graph.
@@ -108,7 +109,7 @@ class Launch:
     def start(self, timeout: float = 60.0) -> None:
         argvs = process_argvs(self.nodes)  # fail before starting
         self._start_probe()
-        env = {}
+        env = {COUNTS_ENV: str(self.counts_dir)} if self.counts_dir is not None else {}
         if self.options.get("record"):
             self.recorder.start("recorder", recorder_argv(self.options["record"]))
             self.wait_until_up([RECORDER_NODE], timeout, self.recorder)
@@ -167,10 +168,14 @@ class Launch:
         return codes
 
     def _stop_source(self, timeout: float = 5.0, settle: float = 0.5) -> None:
-        """SIGINT the source alone and wait: the other nodes answer what it published
-        last, go idle, and their answers reach the recorder before they are stopped."""
+        """SIGINT the source's process alone and wait: the other nodes answer what it
+        published last, go idle, and their answers reach the recorder before they are
+        stopped. (In the composed layout the controllers share the source's process and
+        have answered each tick before the next one starts.)"""
+        source = next(name for name, specs in graph.processes(self.nodes)
+                      if any(s.name == SOURCE_NODE for s in specs))
         for child in self.group.children:
-            if child.name == SOURCE_NODE and child.returncode is None:
+            if child.name == source and child.returncode is None:
                 try:
                     os.killpg(child.popen.pid, signal.SIGINT)
                     child.popen.wait(timeout=timeout)

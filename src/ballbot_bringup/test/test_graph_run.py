@@ -17,23 +17,24 @@ def _params(argv, prefix=""):
 
 
 def test_processes_are_the_description_nodes_with_launcher_argv():
-    procs = dict(graph_run_processes(rate=500, lockstep=False, legs_down=True, seed=4))
+    procs = dict(graph_run_processes(rate=500, lockstep=False, legs_down=True, seed=4,
+                                     compose="false"))
     assert list(procs) == [*CONTROLLERS, "hw_sim"]          # hw_sim last, no map_server
     specs = {s.name: s for s in graph.describe("sim", {"rate": "500", "lockstep": "false",
-                                                       "legs_down": "true"})[0]}
+                                                       "legs_down": "true", "compose": "false"})[0]}
     # a controller's command line is exactly the launcher's for the description's node
     assert procs["outer_loop"] == launcher.node_argv(specs["outer_loop"])
     hw = _params(procs["hw_sim"])
-    assert hw["control_rate"] == "500" and hw["lockstep"] == "false"   # int, as declared
+    assert hw["control_rate"] == "500.0" and hw["lockstep"] == "false"   # one type: double
     assert hw["initial.legs_down"] == "true" and hw["seed"] == "4"
     assert hw["physics_rate"] == "1000" and hw["use_sim_time"] == "false"
     assert "--params-file" in procs["hw_sim"]
-    assert _params(procs["balance_controller"])["control_rate"] == "500.0"   # float
+    assert _params(procs["balance_controller"])["control_rate"] == "500.0"
 
 
 def test_overrides_are_typed_and_checked():
     procs = dict(graph_run_processes(
-        model="ballbot_3d_arms", arms=True, planner=True,
+        model="ballbot_3d_arms", arms=True, planner=True, compose="false",
         hw_params={"lockstep_timeout": 60, "initial.roll": 0.01},
         node_params={"shape_planner": {"preload_models": ["ballbot_3d_arms"]}}))
     assert {"arm_controller", "shape_planner"} <= set(procs)
@@ -43,29 +44,15 @@ def test_overrides_are_typed_and_checked():
     assert _params(procs["shape_planner"])["preload_models"] == "[ballbot_3d_arms]"
     with pytest.raises(ValueError, match="declares no parameter 'no_such'"):
         graph_run_processes(node_params={"outer_loop": {"no_such": 1}})
-    with pytest.raises(ValueError, match="not nodes of the sim description"):
-        graph_run_processes(controllers=("state_estimator", "navigator"))
-
-
-def test_stack_runs_the_five_controllers_in_one_process():
-    procs = dict(graph_run_processes(
-        compose="true", arms=True, model="ballbot_3d_arms",
-        node_params={"leg_controller": {"adjust_enabled": False}}))
-    assert list(procs) == ["control_stack", "arm_controller", "hw_sim"]
-    argv = procs["control_stack"]
-    assert argv[0].endswith("control_stack")
-    assert argv.count("--params-file") == len(CONTROLLERS)
-    for exe in CONTROLLERS:
-        p = _params(argv, f"{exe}:")
-        assert p["model"] == "ballbot_3d_arms" and p["control_rate"] == "200.0"
-        assert p["use_sim_time"] == "true"
-    assert _params(argv, "leg_controller:")["adjust_enabled"] == "false"
+    with pytest.raises(ValueError, match="not nodes of this run"):
+        graph_run_processes(node_params={"navigator": {}})
 
 
 def test_container_hosts_hw_sim_and_every_controller():
-    """compose="all": one container process, told its nodes by name, each node's
-    parameters addressed to it (hw_sim makes the time: no sim time for it)."""
-    procs = dict(graph_run_processes(compose="all", arms=True, model="ballbot_3d_arms"))
+    """compose="all" (the default): one container process, told its nodes by name,
+    each node's parameters addressed to it (hw_sim makes the time: no sim time)."""
+    procs = dict(graph_run_processes(arms=True, model="ballbot_3d_arms",
+                                     node_params={"leg_controller": {"adjust_enabled": False}}))
     assert list(procs) == ["container"]
     argv = procs["container"]
     assert argv[0].endswith("container")
@@ -74,37 +61,18 @@ def test_container_hosts_hw_sim_and_every_controller():
     assert argv.count("--params-file") == len(names)
     assert _params(argv, "hw_sim:")["use_sim_time"] == "false"
     assert _params(argv, "arm_controller:")["model"] == "ballbot_3d_arms"
+    assert _params(argv, "leg_controller:")["adjust_enabled"] == "false"
 
 
 @pytest.mark.graph
 @pytest.mark.slow
-def test_stack_graph_balances(tmp_path):
+@pytest.mark.parametrize("compose", ["all", "false"])
+def test_a_short_lockstep_run_balances_in_each_layout(tmp_path, compose):
+    """The composed container and one process per node balance in lockstep; the
+    observer outside gets ground truth and the estimate through DDS."""
     from ballbot_bringup.graph_run import GraphRun
 
-    g = GraphRun(compose="true", log_dir=tmp_path / "logs")
-    try:
-        g.wait_started()     # the observer sees the run from when it is discovered
-        t0 = g.now()
-        g.advance(t0 + 1.0)
-        assert g.latest_status != "fallen"
-        a = g.rec.arrays(t0)
-        assert len(a["t"]) > 50 and max(abs(a["roll"]).max(), abs(a["pitch"]).max()) < 0.05
-        ok, msg = g.set_mode("station_keep")
-        assert ok, msg
-    finally:
-        codes = g.close()
-    assert codes == {"control_stack": 0, "hw_sim": 0}, codes
-
-
-@pytest.mark.graph
-@pytest.mark.slow
-def test_container_graph_balances_with_messages_delivered_in_process(tmp_path):
-    """compose="all": hw_sim and the controllers in one process balance in lockstep,
-    and the control period's messages went in-process (the container's count line);
-    the observer outside still gets ground truth and the estimate through DDS."""
-    from ballbot_bringup.graph_run import GraphRun
-
-    g = GraphRun(compose="all", log_dir=tmp_path / "logs")
+    g = GraphRun(compose=compose, log_dir=tmp_path / "logs")
     try:
         g.wait_started()
         t0 = g.now()
@@ -117,11 +85,4 @@ def test_container_graph_balances_with_messages_delivered_in_process(tmp_path):
         assert ok, msg
     finally:
         codes = g.close()
-    assert codes == {"container": 0}, codes
-    log = (tmp_path / "logs" / "container.log").read_text()
-    line = next(l for l in log.splitlines() if l.startswith("intra-process:"))
-    delivered, by_dds = int(line.split()[1]), int(line.split()[5])
-    # per tick in-process: 3 sensor messages, 3 motor commands, the outer loop's command
-    # (ballbot_state and ground truth go through DDS: the observer takes them), >200 ticks
-    assert delivered > 200 * 7, line
-    assert by_dds > 200 * 2, line
+    assert all(c == 0 for c in codes.values()), codes

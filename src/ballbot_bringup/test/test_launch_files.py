@@ -11,6 +11,7 @@ import types
 from pathlib import Path
 
 import pytest
+import yaml
 
 from ballbot_bringup import graph
 
@@ -60,7 +61,7 @@ def test_launch_file_matches_description(fake_launch, name):
                 if "default_value" in e.kwargs}
     assert declared == {k: o.default for k, o in graph.OPTIONS.items()}
     opaque = entities[-1]
-    context = dict(declared, map="corridor", record="/tmp/bag")
+    context = dict(declared, map="corridor", record="/tmp/bag", compose="false")
     nodes = opaque.kwargs["function"](context)
     launched = [n.kwargs["executable"] for n in nodes if "executable" in n.kwargs]
     specs, _ = graph.describe(name, context)
@@ -69,51 +70,50 @@ def test_launch_file_matches_description(fake_launch, name):
     assert hw_sim.kwargs["parameters"][-1]["map"] == "corridor"
     recorder = [n for n in nodes if "cmd" in n.kwargs]
     assert recorder and recorder[0].kwargs["cmd"][-1] == "/tmp/bag"
+    assert recorder[0].kwargs["name"] == "recorder"
 
 
-def test_launch_file_composes_the_controllers(fake_launch):
-    """compose:=true: one launch_ros Node runs control_stack, with no node name of its
-    own (its nodes keep theirs), every hosted node's defaults file, and each override
-    addressed to its node by name."""
-    description = load("sim")
+def _hosts(context, name="sim"):
+    description = load(name)
     entities = description.args[0]
     declared = {e.args[0]: e.kwargs["default_value"] for e in entities if "default_value" in e.kwargs}
-    nodes = entities[-1].kwargs["function"](dict(declared, compose="true", rate="500"))
-    stack = [n for n in nodes if n.kwargs.get("executable") == graph.CONTROL_HOST]
-    assert len(stack) == 1 and "name" not in stack[0].kwargs
-    executables = [n.kwargs.get("executable") for n in nodes]
-    assert not set(graph.CONTROLLERS) & set(executables)
-    files = stack[0].kwargs["parameters"]
-    assert [Path(f).name for f in files] == [f"{c}.yaml" for c in graph.CONTROLLERS]
-    args = stack[0].kwargs["ros_arguments"]
-    pairs = [args[i + 1] for i in range(0, len(args), 2)]
-    assert all(args[i] == "-p" for i in range(0, len(args), 2))
-    for c in graph.CONTROLLERS:
-        assert f"{c}:control_rate:=500.0" in pairs or f"{c}:control_rate:=500" in pairs
+    nodes = entities[-1].kwargs["function"](dict(declared, **context))
+    return nodes, [n for n in nodes if n.kwargs.get("executable") == graph.CONTAINER[1]]
 
 
-def test_launch_file_runs_everything_in_one_container(fake_launch):
-    """compose:=all: one launch_ros Node runs ballbot_bringup's container, told its
-    nodes (hw_sim first) as arguments before --ros-args; map_server and the planner
-    stay processes of their own."""
-    description = load("sim_arms")
-    entities = description.args[0]
-    declared = {e.args[0]: e.kwargs["default_value"] for e in entities if "default_value" in e.kwargs}
-    nodes = entities[-1].kwargs["function"](dict(declared, compose="all"))
-    hosts = [n for n in nodes if n.kwargs.get("executable") == graph.CONTAINER[1]]
+def test_the_default_layout_runs_hw_sim_and_the_controllers_in_one_container(fake_launch):
+    """compose:=all (the default): one launch_ros Node runs ballbot_bringup's container,
+    told its nodes (hw_sim first) as arguments; its parameters are every hosted node's
+    defaults file and then one file of the launch overrides keyed by node name (the
+    overrides must come after the defaults: ros_arguments would come before them);
+    map_server and the planner stay processes of their own."""
+    nodes, hosts = _hosts({"rate": "500", "lockstep": "true", "map": "empty"}, "sim_arms")
     assert len(hosts) == 1 and hosts[0].kwargs["package"] == graph.CONTAINER[0]
     hosted = ["hw_sim", *graph.CONTROLLERS, "arm_controller"]
     assert hosts[0].kwargs["arguments"] == hosted
-    assert [Path(f).name for f in hosts[0].kwargs["parameters"]] == [f"{n}.yaml" for n in hosted]
-    assert "hw_sim:map:=lab" in hosts[0].kwargs["ros_arguments"]
+    files = hosts[0].kwargs["parameters"]
+    assert [Path(f).name for f in files[:-1]] == [f"{n}.yaml" for n in hosted]
+    overrides = yaml.safe_load(Path(files[-1]).read_text())
+    assert overrides["hw_sim"]["ros__parameters"]["map"] == "empty"
+    assert overrides["hw_sim"]["ros__parameters"]["lockstep"] is True
+    assert overrides["hw_sim"]["ros__parameters"]["control_rate"] == 500.0
+    for c in hosted[1:]:
+        assert overrides[c]["ros__parameters"]["control_rate"] == 500.0
     others = [n.kwargs.get("executable") for n in nodes if n is not hosts[0] and "executable" in n.kwargs]
     assert others == ["map_server", "shape_planner"]
+
+
+def test_compose_true_hosts_only_the_controllers(fake_launch):
+    nodes, hosts = _hosts({"compose": "true"})
+    assert hosts[0].kwargs["arguments"] == list(graph.CONTROLLERS)
+    assert "hw_sim" in [n.kwargs.get("executable") for n in nodes]
 
 
 def test_compose_option_values():
     assert graph.parse_options({"compose": "all"})["compose"] == "all"
     assert graph.parse_options({"compose": "true"})["compose"] == "control"
-    assert graph.parse_options({})["compose"] == ""
+    assert graph.parse_options({"compose": "false"})["compose"] == ""
+    assert graph.parse_options({})["compose"] == "all"            # the real-time default
     with pytest.raises(ValueError, match="compose:=some"):
         graph.parse_options({"compose": "some"})
 
@@ -122,10 +122,8 @@ def test_processes_group_hosted_nodes_where_the_first_one_is():
     specs, _ = graph.describe("sim_arms", {"compose": "true"})
     procs = graph.processes(specs)
     names = [name for name, _ in procs]
-    assert names.count(graph.CONTROL_HOST) == 1
-    hosted = dict(procs)[graph.CONTROL_HOST]
-    assert [s.executable for s in hosted] == list(graph.CONTROLLERS)
-    assert "arm_controller" in names           # not one of control_stack's nodes
-    assert names.index(graph.CONTROL_HOST) < names.index("arm_controller")
-    plain, _ = graph.describe("sim_arms")
+    assert names == ["hw_sim", graph.CONTAINER[1], "map_server", "shape_planner"]
+    hosted = dict(procs)[graph.CONTAINER[1]]
+    assert [s.executable for s in hosted] == [*graph.CONTROLLERS, "arm_controller"]
+    plain, _ = graph.describe("sim_arms", {"compose": "false"})
     assert [name for name, _ in graph.processes(plain)] == [s.executable for s in plain]

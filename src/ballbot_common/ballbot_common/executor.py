@@ -11,11 +11,7 @@ what our nodes use and does one wait per batch of ready entities:
 * callbacks run in the spinning thread, one at a time (so every callback group behaves
   as mutually exclusive, which is what a single-threaded executor gives anyway);
 * of what one wait found ready, guard conditions run first, then timers, subscriptions,
-  clients, services (rclpy: timers first). Composed nodes' in-process messages
-  (``intra_process``) are delivered from a guard condition, so a driver's timer that
-  falls due while a control period's messages are still being handed over runs after
-  them, not in the middle of that period's chain; and after each batch up to
-  ``INLINE_DRAIN_ROUNDS`` rounds of in-process deliveries run without waiting again;
+  clients, services (rclpy: timers first);
 * whatever needs rclpy's task machinery -- coroutine callbacks, futures' done
   callbacks, tasks made with ``create_task``, and nodes holding other waitables such as
   action servers and clients -- is handed to the stock ``SingleThreadedExecutor``
@@ -46,15 +42,9 @@ from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.subscription import Subscription
 from rclpy.utilities import timeout_sec_to_nsec
 
-from . import intra_process as _intra
-
 __all__ = ["LeanExecutor", "StockExecutor", "make_executor"]
 
 EXECUTOR_ENV = "BALLBOT_EXECUTOR"
-#: rounds of in-process deliveries (ballbot_common.intra_process) run after a batch of
-#: callbacks before the next wait: one control period's chain of hops, while DDS
-#: messages and timers still get their turn at least this often
-INLINE_DRAIN_ROUNDS = 4
 #: wall s between polls of the QoS event handlers (LeanExecutor)
 EVENT_POLL_PERIOD = 0.1
 
@@ -228,14 +218,6 @@ class LeanExecutor(_Stoppable, SingleThreadedExecutor):
                     self._run_service(s)
             for e in events_ready:
                 self._finish(e.execute(e.take_data()))
-            bus = _intra.bus_of(self._context)
-            if bus is not None:
-                # in-process deliveries need no wait: hand them over now, a few hops
-                # (sensors -> estimator -> controllers -> driver) before waiting again
-                for _ in range(INLINE_DRAIN_ROUNDS):
-                    if not bus.pending():
-                        break
-                    bus.drain()
         except InvalidHandle:
             # destroyed by a callback of this very batch: the rest is gone with it
             self._wait_sets.clear()

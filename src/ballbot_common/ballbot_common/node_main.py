@@ -9,13 +9,13 @@ running callback), and then, in order:
 
 1. every publisher of every node waits until its messages are acknowledged by the
    subscribers (``wait_for_all_acked``; ``ACK_TIMEOUT`` s for all of them together),
-2. each node prints its ``ballbot-publication-counts`` line (``publication_counter``),
+2. each node reports how many messages it published per topic: as a debug log line,
+   and, when ``BALLBOT_COUNTS_DIR`` names a directory, in ``<node>.counts.json`` there
+   (the recording tests compare them with the bag),
 3. the nodes are destroyed and rclpy is shut down; the process exits 0.
 
-With several nodes in one process (a composed host such as ``control_stack``) their
-messages to each other are delivered in-process (``intra_process``; ``intra_process``
-argument, default: on when there is more than one node, ``BALLBOT_INTRA_PROCESS=0``
-turns it off).
+Several nodes in one process (the ``container`` host) share one executor and deliver
+their messages to each other in-process (``ballbot_common.node``).
 
 A second SIGINT/SIGTERM while this runs ends the process at once (exit code
 128 + signal). An error the node raises for bad configuration (``user_errors``, e.g. a
@@ -24,8 +24,10 @@ instead of a traceback.
 """
 from __future__ import annotations
 
+import json
 import os
 import sys
+from pathlib import Path
 from typing import Callable, Iterable
 
 import rclpy
@@ -35,13 +37,12 @@ from rclpy.signals import SignalHandlerOptions
 
 from .executor import make_executor
 from .graceful_stop import GracefulStop, wait_all_acked
-from . import intra_process as _intra
+from .node import publication_counts
 from .node_params import ParameterError
-from .publication_counter import print_publication_counts
 
-__all__ = ["run", "ACK_TIMEOUT", "INTRA_PROCESS_ENV"]
+__all__ = ["run", "ACK_TIMEOUT", "COUNTS_ENV", "read_counts"]
 
-INTRA_PROCESS_ENV = "BALLBOT_INTRA_PROCESS"
+COUNTS_ENV = "BALLBOT_COUNTS_DIR"
 
 #: s, the overall bound on waiting for acknowledgements after the executor stopped
 ACK_TIMEOUT = 1.0
@@ -55,21 +56,38 @@ def _ack_waiters(nodes):
             yield wait
 
 
+def report_counts(node) -> None:
+    """The node's publication counts: a debug log line, and a file under COUNTS_ENV."""
+    counts = publication_counts(node)
+    node.get_logger().debug(f"published: {json.dumps(counts, sort_keys=True)}")
+    folder = os.environ.get(COUNTS_ENV)
+    if folder:
+        path = Path(folder) / f"{node.get_fully_qualified_name().strip('/').replace('/', '.')}.counts.json"
+        path.parent.mkdir(parents=True, exist_ok=True)
+        path.write_text(json.dumps({"node": node.get_fully_qualified_name(), "counts": counts},
+                                   sort_keys=True))
+
+
+def read_counts(folder) -> dict[str, dict[str, int]]:
+    """{node: {topic: messages published}} of the counts files in ``folder``."""
+    out = {}
+    for path in sorted(Path(folder).glob("*.counts.json")):
+        data = json.loads(path.read_text())
+        out[data["node"]] = {t: int(n) for t, n in data["counts"].items()}
+    return out
+
+
 def run(factories: Callable | Iterable[Callable], args=None,
         user_errors: tuple[type[BaseException], ...] = (ParameterError,),
-        ack_timeout: float = ACK_TIMEOUT, intra_process: bool | None = None) -> None:
+        ack_timeout: float = ACK_TIMEOUT) -> None:
     """Run one node factory (or several, in one executor) until SIGINT/SIGTERM (or an
     external shutdown); exits the process with 1 on a ``user_errors`` exception."""
     if callable(factories):
         factories = [factories]
     factories = list(factories)
-    if intra_process is None:
-        intra_process = len(factories) > 1 and os.environ.get(INTRA_PROCESS_ENV, "1") != "0"
     stopper = GracefulStop(name=getattr(factories[0], "__name__", "node") if factories else "")
     stopper.install()               # before rclpy.init: a signal during start-up counts
     rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
-    if intra_process:
-        _intra.enable(rclpy.get_default_context())
     nodes = []
     code = 0
     try:
@@ -98,11 +116,7 @@ def run(factories: Callable | Iterable[Callable], args=None,
                 wait_all_acked(_ack_waiters(nodes), ack_timeout)
         finally:
             for node in nodes:
-                print_publication_counts(node)   # the executor has stopped: final counts
-            bus = _intra.bus_of(rclpy.get_default_context()) if intra_process else None
-            if bus is not None:
-                print(f"intra-process: {bus.delivered} messages delivered in-process, "
-                      f"{bus.sent_by_dds} through DDS", flush=True)
+                report_counts(node)              # the executor has stopped: final counts
             for node in nodes:
                 node.destroy_node()
             rclpy.try_shutdown()

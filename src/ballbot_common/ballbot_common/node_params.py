@@ -1,96 +1,84 @@
 """Declaring a node's ROS parameters from its package's YAML (the one source of defaults).
 
-Each node's defaults live in ``<package>/config/<node>.yaml`` in the ``--params-file``
-form (``<node>: {ros__parameters: {...}}``), so the same file serves ``ros2 run`` (no
-file given: these defaults), launch descriptions (passed as a params file) and tests.
-This module imports rclpy types only inside the function, so the package stays usable
-without ROS.
+The defaults and the checks are ROS-free (``ballbot_dynamics.config``: ``node_defaults``,
+``check_value``, the validators); this module declares them on an rclpy node:
+
+* every parameter of ``config/<node>.yaml`` with its description (units, frame);
+* read-only unless the node names it in ``dynamic`` with a function that applies a new
+  value at run time (``ros2 param set`` on any other is refused, instead of answering
+  "successful" and changing nothing);
+* a numeric parameter whose validator is ``in_range(low, high)`` carries that range in
+  its descriptor, so rclpy refuses values outside it with the range in the message;
+* a wrong type, NaN/inf or a failed validator stops the node with ``ParameterError``
+  naming the parameter (at start) or refuses the set (at run time).
 """
 
 from __future__ import annotations
 
-import math
 from typing import Any, Callable
 
-from ballbot_dynamics.config import load_yaml
+from ballbot_dynamics.config import ParameterError, Validator, check_value, node_defaults
+
+__all__ = ["declare_from_config", "ParameterError", "node_defaults", "check_value"]
 
 
-class ParameterError(ValueError):
-    """A parameter has the wrong type or a value outside its valid range."""
-
-
-def node_defaults(package: str, node_name: str, filename: str | None = None) -> dict[str, Any]:
-    """The ``ros__parameters`` of ``node_name`` in ``config/<filename or node_name>.yaml``."""
-    data = load_yaml(package, filename or f"{node_name}.yaml") or {}
-    try:
-        params = data[node_name]["ros__parameters"]
-    except (KeyError, TypeError) as exc:
-        raise ParameterError(f"{package}/config/{filename or node_name + '.yaml'} has no "
-                             f"'{node_name}: ros__parameters:' section") from exc
-    return _flatten(params)
-
-
-def _flatten(tree: dict, prefix: str = "") -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for key, value in tree.items():
-        name = f"{prefix}{key}"
-        if isinstance(value, dict):
-            out.update(_flatten(value, name + "."))
-        else:
-            out[name] = value
-    return out
+def _descriptor(description: str, default: Any, validator: Validator | None, read_only: bool):
+    from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+    d = ParameterDescriptor(description=description, read_only=read_only)
+    bounds = getattr(validator, "range", None)
+    if bounds is not None and isinstance(default, float):
+        d.floating_point_range = [FloatingPointRange(from_value=float(bounds[0]),
+                                                     to_value=float(bounds[1]), step=0.0)]
+    elif bounds is not None and isinstance(default, int) and not isinstance(default, bool):
+        d.integer_range = [IntegerRange(from_value=int(bounds[0]), to_value=int(bounds[1]),
+                                        step=1)]
+    return d
 
 
 def declare_from_config(node, package: str, descriptions: dict[str, str],
-                        validators: dict[str, Callable[[Any], bool | str]] | None = None,
-                        filename: str | None = None) -> dict[str, Any]:
-    """Declare every parameter of the node's YAML with its description; return values.
+                        validators: dict[str, Validator] | None = None,
+                        filename: str | None = None,
+                        dynamic: dict[str, Callable[[Any], None]] | None = None) -> dict[str, Any]:
+    """Declare every parameter of the node's YAML; return their checked values.
 
-    ``descriptions`` must describe every parameter (units and frame); ``validators``
-    map a name to a predicate returning True, or an error text. Wrong types,
-    non-finite floats and failed validators raise ParameterError naming the
-    parameter, so a malformed parameter stops the node with a clear message.
+    ``descriptions`` must describe every parameter; ``validators`` map a name to a
+    predicate (``ballbot_dynamics.config``); ``dynamic`` maps the names that may change
+    at run time to the function applying a new (checked) value.
     """
-    from rcl_interfaces.msg import ParameterDescriptor
+    from rcl_interfaces.msg import SetParametersResult
 
     defaults = node_defaults(package, node.get_name(), filename)
     missing = sorted(set(defaults) - set(descriptions))
     if missing:
         raise ParameterError(f"parameters without a description: {missing}")
+    validators = validators or {}
+    dynamic = dynamic or {}
+    unknown = sorted(set(dynamic) - set(defaults))
+    if unknown:
+        raise ParameterError(f"dynamic parameters not in the YAML: {unknown}")
     values: dict[str, Any] = {}
     for name, default in defaults.items():
-        descriptor = ParameterDescriptor(description=descriptions[name])
+        descriptor = _descriptor(descriptions[name], default, validators.get(name),
+                                 read_only=name not in dynamic)
         value = node.declare_parameter(name, default, descriptor).value
-        values[name] = check_value(name, value, default, (validators or {}).get(name))
+        values[name] = check_value(name, value, default, validators.get(name))
+
+    def on_set(params) -> SetParametersResult:
+        checked = []
+        for param in params:
+            if param.name not in dynamic:
+                continue                      # read-only ones are refused by rclpy itself
+            try:
+                checked.append((param.name, check_value(param.name, param.value,
+                                                        defaults[param.name],
+                                                        validators.get(param.name))))
+            except ParameterError as exc:
+                return SetParametersResult(successful=False, reason=str(exc))
+        for name, value in checked:
+            dynamic[name](value)
+            values[name] = value
+        return SetParametersResult(successful=True)
+
+    if dynamic:
+        node.add_on_set_parameters_callback(on_set)
     return values
-
-
-def check_value(name: str, value: Any, default: Any,
-                validator: Callable[[Any], bool | str] | None = None) -> Any:
-    """Type-check ``value`` against the default's type, reject NaN/inf, run validator."""
-    if isinstance(default, bool):
-        ok = isinstance(value, bool)
-    elif isinstance(default, float):
-        ok = isinstance(value, (int, float)) and not isinstance(value, bool)
-        value = float(value) if ok else value
-    elif isinstance(default, int):
-        ok = isinstance(value, int) and not isinstance(value, bool)
-    elif isinstance(default, str):
-        ok = isinstance(value, str)
-    elif isinstance(default, (list, tuple)):
-        ok = isinstance(value, (list, tuple))
-        value = list(value) if ok else value
-    else:
-        ok = True
-    if not ok:
-        raise ParameterError(f"parameter '{name}': expected {type(default).__name__}, "
-                             f"got {value!r}")
-    numbers = value if isinstance(value, list) else [value]
-    if any(isinstance(v, float) and not math.isfinite(v) for v in numbers):
-        raise ParameterError(f"parameter '{name}' must be finite, got {value!r}")
-    if validator is not None:
-        verdict = validator(value)
-        if verdict is not True:
-            why = verdict if isinstance(verdict, str) else "out of range"
-            raise ParameterError(f"parameter '{name}' = {value!r}: {why}")
-    return value

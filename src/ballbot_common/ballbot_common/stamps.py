@@ -1,9 +1,22 @@
-"""Stamp rules shared by the nodes that pair messages of one control tick (ROS-free)."""
+"""Stamps, defined once: nanoseconds <-> builtin_interfaces/Time, and the rule for the
+message a tick takes from a stream with a lag."""
 from __future__ import annotations
 
 from typing import Iterable
 
-__all__ = ["newest_at_or_before"]
+__all__ = ["newest_at_or_before", "stamp_ns", "to_stamp"]
+
+
+def stamp_ns(stamp) -> int:
+    """A builtin_interfaces/Time (or anything with sec, nanosec) in ns."""
+    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def to_stamp(ns: int):
+    """builtin_interfaces/Time of ``ns`` nanoseconds."""
+    from builtin_interfaces.msg import Time
+    ns = int(ns)
+    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
 
 
 def newest_at_or_before(stamps: Iterable[int], due: int) -> int | None:

@@ -10,22 +10,20 @@ import os
 import signal
 import time
 
-from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64, Int32, UInt8MultiArray
 
+from ballbot_common.node import BallbotNode
 from ballbot_common.node_main import run
-from ballbot_common.publication_counter import count_publications
 
 QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=200,
                  reliability=ReliabilityPolicy.RELIABLE)
 PAYLOAD = bytes(64 * 1024)
 
 
-class StopProbe(Node):
+class StopProbe(BallbotNode):
     def __init__(self):
         super().__init__("stop_probe")
-        count_publications(self)
         self.pub = self.create_publisher(UInt8MultiArray, "stop_probe/out", QOS)
         self.create_subscription(Int32, "stop_probe/burst", self.on_burst, 10)
         self.create_subscription(Float64, "stop_probe/hang", self.on_hang, 10)

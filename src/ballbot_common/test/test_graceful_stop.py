@@ -2,7 +2,7 @@
 
 The policy and the acknowledgement budget are checked without ROS; then a real node
 process (stop_probe.py, run by ``node_main.run``) is stopped with SIGINT and SIGTERM:
-it exits 0 within a few seconds and prints its counts line, the messages it published
+it exits 0 within a few seconds and writes its publication counts, the messages it published
 just before the signal all arrive, and a second signal ends it at once.
 """
 import os
@@ -16,7 +16,8 @@ from pathlib import Path
 import pytest
 
 from ballbot_common.graceful_stop import GracefulStop, wait_all_acked
-from ballbot_common.publication_counter import WAIT_ENV, parse_publication_counts
+from ballbot_common.node import WAIT_ENV
+from ballbot_common.node_main import COUNTS_ENV, read_counts
 
 PROBE = Path(__file__).with_name("stop_probe.py")
 
@@ -79,8 +80,9 @@ def test_ack_budget_is_shared_and_bounded():
 
 
 # ----------------------------------------------------------- a node process
-def _start_probe(env_extra=None):
-    env = dict(os.environ, PYTHONUNBUFFERED="1", **(env_extra or {}))
+def _start_probe(counts_dir, env_extra=None):
+    env = dict(os.environ, PYTHONUNBUFFERED="1", **{COUNTS_ENV: str(counts_dir)},
+               **(env_extra or {}))
     proc = subprocess.Popen([sys.executable, str(PROBE)], env=env, stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True, start_new_session=True)
     lines = []
@@ -114,8 +116,8 @@ def _finish(proc, timeout):
 
 @pytest.mark.parametrize("executor", ["lean", "stock"])
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
-def test_idle_node_stops_promptly_with_exit_0_and_counts(sig, executor):
-    proc, lines = _start_probe({"BALLBOT_EXECUTOR": executor})
+def test_idle_node_stops_promptly_with_exit_0_and_counts(sig, executor, tmp_path):
+    proc, lines = _start_probe(tmp_path, {"BALLBOT_EXECUTOR": executor})
     try:
         _wait_line(proc, lines, "stop_probe: ready")
         time.sleep(0.3)                  # idle: the executor waits without a timeout
@@ -128,12 +130,11 @@ def test_idle_node_stops_promptly_with_exit_0_and_counts(sig, executor):
     assert code == 0, (code, "".join(lines))
     assert took < 3.0, took
     time.sleep(0.1)
-    counts = parse_publication_counts("".join(lines))
-    assert counts == {"/stop_probe": {"/stop_probe/out": 0}}, "".join(lines)
+    assert read_counts(tmp_path) == {"/stop_probe": {"/stop_probe/out": 0}}, "".join(lines)
 
 
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
-def test_messages_in_flight_at_the_signal_are_delivered(ros, sig):
+def test_messages_in_flight_at_the_signal_are_delivered(ros, sig, tmp_path):
     from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
     from std_msgs.msg import Int32, UInt8MultiArray
 
@@ -143,7 +144,7 @@ def test_messages_in_flight_at_the_signal_are_delivered(ros, sig):
         history=HistoryPolicy.KEEP_LAST, depth=200, reliability=ReliabilityPolicy.RELIABLE))
     burst = node.create_publisher(Int32, "stop_probe/burst", 10)
     # the probe's first publish waits until our subscription is discovered
-    proc, lines = _start_probe({WAIT_ENV: "stop_probe_listener"})
+    proc, lines = _start_probe(tmp_path, {WAIT_ENV: "stop_probe_listener"})
     n = 100
     try:
         _wait_line(proc, lines, "stop_probe: ready")
@@ -154,16 +155,15 @@ def test_messages_in_flight_at_the_signal_are_delivered(ros, sig):
         _finish(proc, 0)
     assert code == 0, (code, "".join(lines))
     time.sleep(0.1)
-    counts = parse_publication_counts("".join(lines))
-    assert counts == {"/stop_probe": {"/stop_probe/out": n}}, "".join(lines)
+    assert read_counts(tmp_path) == {"/stop_probe": {"/stop_probe/out": n}}, "".join(lines)
     ros.wait_for(lambda: len(got) >= n, 2.0, f"{n} messages (have {len(got)})")
     assert len(got) == n
 
 
-def test_second_signal_exits_at_once():
+def test_second_signal_exits_at_once(tmp_path):
     from std_msgs.msg import Float64  # noqa: F401  (the probe needs the ROS env)
 
-    proc, lines = _start_probe()
+    proc, lines = _start_probe(tmp_path)
     try:
         _wait_line(proc, lines, "stop_probe: ready")
         hang = subprocess.run(
@@ -189,4 +189,7 @@ def test_second_signal_exits_at_once():
         _finish(proc, 0)
     assert code == 128 + signal.SIGTERM, (code, "".join(lines))
     assert took < 2.0
+    deadline = time.monotonic() + 2.0        # the reader thread may lag the exit a little
+    while "exiting now" not in "".join(lines) and time.monotonic() < deadline:
+        time.sleep(0.02)
     assert "exiting now" in "".join(lines)

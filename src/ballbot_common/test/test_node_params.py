@@ -4,8 +4,8 @@ import math
 
 import pytest
 
-from ballbot_common import node_params
-from ballbot_common.node_params import ParameterError, check_value
+from ballbot_dynamics import config
+from ballbot_dynamics.config import ParameterError, check_value, in_range
 
 
 def test_types_follow_the_default():
@@ -30,9 +30,16 @@ def test_non_finite_and_validators_are_refused():
 
 
 def test_defaults_read_and_flattened(monkeypatch):
-    monkeypatch.setattr(node_params, "load_yaml", lambda pkg, fn: {
+    monkeypatch.setattr(config, "load_yaml", lambda pkg, fn: {
         "node": {"ros__parameters": {"rate": 200.0, "gains": {"kp": 1.0, "kd": 0.1}}}})
-    assert node_params.node_defaults("pkg", "node") == {"rate": 200.0, "gains.kp": 1.0,
+    assert config.node_defaults("pkg", "node") == {"rate": 200.0, "gains.kp": 1.0,
                                                         "gains.kd": 0.1}
     with pytest.raises(ParameterError, match="no 'other: ros__parameters:'"):
-        node_params.node_defaults("pkg", "other")
+        config.node_defaults("pkg", "other")
+
+
+def test_a_range_is_checked_and_reported():
+    rate = in_range(10.0, 2000.0)
+    assert rate.range == (10.0, 2000.0)
+    with pytest.raises(ParameterError, match=r"within \[10, 2000\]"):
+        check_value("control_rate", 5000.0, 200.0, rate)

@@ -91,12 +91,13 @@ class JointTrajectorySampler:
 
 @dataclass
 class ArmGains:
-    kp: float = 200.0          # N m/rad
-    ki: float = 50.0           # N m/(rad s)
-    kd: float = 20.0           # N m s/rad
-    max_torque: float = 20.0   # N m
-    integral_limit: float = 3.0  # N m
-    feedforward: bool = True
+    """Per-joint gains (arm_controller.yaml)."""
+    kp: float                  # N m/rad
+    ki: float                  # N m/(rad s)
+    kd: float                  # N m s/rad
+    max_torque: float          # N m
+    integral_limit: float      # N m
+    feedforward: bool          # computed-torque feedforward
 
 
 class ArmController:

@@ -26,18 +26,7 @@ import numpy as np
 
 from .pid import LowPass
 
-__all__ = ["quat_to_matrix", "lean_from_imu", "EstimatedState", "StateEstimator"]
-
-
-def quat_to_matrix(x: float, y: float, z: float, w: float) -> np.ndarray:
-    n = math.sqrt(x * x + y * y + z * z + w * w)
-    if n < 1e-12:
-        return np.eye(3)
-    x, y, z, w = x / n, y / n, z / n, w / n
-    return np.array([
-        [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
-        [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
-        [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+__all__ = ["lean_from_imu", "EstimatedState", "StateEstimator"]
 
 
 def lean_from_imu(quat_xyzw, gyro_body, psi: float):
@@ -47,20 +36,25 @@ def lean_from_imu(quat_xyzw, gyro_body, psi: float):
     and pitch of R_wb Rz(-psi) are the drive-unit lean. The gyros read
     w_b = Rz(psi)^T (phi_x', cos(phi_x) phi_y', -sin(phi_x) phi_y') + psi' e_z, hence the
     lean rates from Rz(psi) (w_bx, w_by), and psi' = w_bz + sin(phi_x) phi_y'.
+    (Only the third row of R_wb is needed; it is computed with scalars, every period.)
     """
-    R = quat_to_matrix(*quat_xyzw)
+    x, y, z, w = (float(v) for v in quat_xyzw)
+    n = x * x + y * y + z * z + w * w
+    if n < 1e-24:
+        x, y, z, w, n = 0.0, 0.0, 0.0, 1.0, 1.0
+    k = 2.0 / n
+    r20, r21, r22 = k * (x * z - y * w), k * (y * z + x * w), 1.0 - k * (x * x + y * y)
     c, s = math.cos(psi), math.sin(psi)
-    Rd = R @ np.array([[c, s, 0.0], [-s, c, 0.0], [0.0, 0.0, 1.0]])     # R_wb Rz(-psi)
-    phi_y = math.asin(max(-1.0, min(1.0, -Rd[2, 0])))
-    phi_x = math.atan2(Rd[2, 1], Rd[2, 2])
+    # third row of R_wb Rz(-psi): [r20 c - r21 s, r20 s + r21 c, r22]
+    d20, d21 = r20 * c - r21 * s, r20 * s + r21 * c
+    phi_y = math.asin(max(-1.0, min(1.0, -d20)))
+    phi_x = math.atan2(d21, r22)
     wx, wy, wz = (float(v) for v in gyro_body)
     a = c * wx - s * wy
     b = s * wx + c * wy
     cx = math.cos(phi_x)
-    phi_x_rate = a
     phi_y_rate = b / cx if abs(cx) > 1e-6 else 0.0
-    psi_rate = wz + math.sin(phi_x) * phi_y_rate
-    return phi_x, phi_y, phi_x_rate, phi_y_rate, psi_rate
+    return phi_x, phi_y, a, phi_y_rate, wz + math.sin(phi_x) * phi_y_rate
 
 
 @dataclass
@@ -84,6 +78,8 @@ class EstimatedState:
     hoof_contact: list = field(default_factory=lambda: [False, False, False])
     arm_position: list = field(default_factory=lambda: [0.0] * 4)
     arm_velocity: list = field(default_factory=lambda: [0.0] * 4)
+    mode: str = ""                 # the mode the controllers act in (parts.EstimatorPart)
+    odom_reset_ns: int = 0         # stamp at which odom was last re-anchored (0: never)
 
 
 ARM_NAMES = ("arm_left_1", "arm_left_2", "arm_right_1", "arm_right_2")
@@ -178,8 +174,9 @@ class StateEstimator:
             yaw=psi, yaw_rate=yaw_rate, theta_x=th_x, theta_y=th_y,
             theta_x_rate=thx_rate, theta_y_rate=thy_rate)
         s.leg_position = [float(joints.get(n, (0.0, None))[0]) for n in LEG_NAMES]
-        s.arm_position = [float(joints.get(n, (0.0, None))[0]) for n in ARM_NAMES]
-        s.arm_velocity = [self.rates[n].update(t, *joints.get(n, (0.0, None))) for n in ARM_NAMES]
+        if ARM_NAMES[0] in joints:        # an arms model: arm angles and rates
+            s.arm_position = [float(joints[n][0]) for n in ARM_NAMES]
+            s.arm_velocity = [self.rates[n].update(t, *joints[n]) for n in ARM_NAMES]
         s.hoof_contact = [bool(h) for h in (hoofs if hoofs is not None else self.state.hoof_contact)]
         self.state = s
         return s

@@ -8,6 +8,8 @@ control to zero) and, when the ball has stayed slower than ``settle_speed`` for
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 __all__ = ["IntentDetector"]
@@ -29,7 +31,7 @@ class IntentDetector:
         """True (once per push) when the ball speed says the robot is being moved."""
         if not self.enabled:
             return False
-        if float(np.linalg.norm(v)) > self.speed_threshold:
+        if math.hypot(v[0], v[1]) > self.speed_threshold:
             self.pushes += 1
             self._slow_since = None
             return True
@@ -37,7 +39,7 @@ class IntentDetector:
 
     def settled(self, t: float, v) -> bool:
         """True once the ball has been slow for ``settle_time``."""
-        if float(np.linalg.norm(v)) >= self.settle_speed:
+        if math.hypot(v[0], v[1]) >= self.settle_speed:
             self._slow_since = None
             return False
         if self._slow_since is None:

@@ -18,7 +18,15 @@ Phases and the published mode (BallbotState.MODE_*):
     STANDING_UP   -- "standing_up"   balancing on, legs up
     BALANCING     -- target mode     "balance" | "station_keep" | "velocity" | "navigate"
     SITTING_DOWN  -- "sitting_down"  balancing on, legs down until all hoofs touch
-    FALLEN        -- "rest"          hw_sim says fallen/watchdog; only a reset recovers
+    WATCHDOG      -- "watchdog"      a watchdog tripped (hw_sim: no motor commands; or the
+                                     IMU went stale): balancing off, legs down, latched
+    FALLEN        -- "fallen"        hw_sim says fallen; only a reset recovers
+
+A watchdog trip is latched: the phase stays WATCHDOG (whatever the status does
+meanwhile) until the status has been ``ok`` for ``watchdog_recovery_time`` with every
+hoof on the floor; then it is REST, and that recovery is reported as an event. The
+robot then rests until a new request: a mode the user set is never replaced by another
+one silently.
 
 (ADJUST publishes "rest" because the balance controller turns on exactly in the
 balancing modes, and "standing_up" means balancing with the legs going up.)
@@ -33,10 +41,11 @@ import numpy as np
 
 from .pid import clamp
 
-__all__ = ["LegInputs", "LegParams", "LegController", "BALANCING_MODES", "REQUESTABLE"]
+__all__ = ["LegInputs", "LegParams", "LegController", "TARGET_MODES", "REQUESTABLE"]
 
-BALANCING_MODES = ("balance", "station_keep", "velocity", "navigate")
-REQUESTABLE = ("rest",) + BALANCING_MODES
+#: the balancing modes a request can ask for (the mode once the legs are up)
+TARGET_MODES = ("balance", "station_keep", "velocity", "navigate")
+REQUESTABLE = ("rest",) + TARGET_MODES
 
 
 @dataclass
@@ -52,32 +61,34 @@ class LegInputs:
 
 @dataclass
 class LegParams:
+    """Leg controller settings (leg_controller.yaml) and the legs-adjust map (robot)."""
     K_leg: np.ndarray                     # (3, 2) m/rad
     c_leg: np.ndarray                     # (3,) m
-    max_length: float = 0.4
-    max_speed: float = 0.1                # m/s command limit
-    up_speed: float = 0.08
-    down_speed: float = 0.06
-    down_overtravel: float = 0.03         # m beyond c_leg the position loop aims at
-    down_kp: float = 4.0                  # 1/s, position loop
-    vel_kp: float = 0.5                   # velocity loop (dimensionless)
-    vel_ki: float = 5.0                   # 1/s
-    stall_speed: float = 0.005            # m/s
-    stall_time: float = 0.1               # s
-    retracted_tolerance: float = 0.001    # m
-    adjust_enabled: bool = True
-    adjust_kp: float = 3.0                # 1/s
-    adjust_ki: float = 1.0                # 1/s^2
-    adjust_kd: float = 0.0
-    adjust_tolerance: float = 0.002       # rad
-    adjust_settle_time: float = 0.2       # s
-    adjust_timeout: float = 8.0           # s
-    adjust_contact_speed: float = 0.01    # m/s, a leg that lost its hoof contact extends
-    max_stand_tilt: float = 0.2           # rad, refuse standing up beyond
-    max_rest_speed: float = 0.1           # m/s, refuse resting above
-    max_rest_tilt: float = 0.08           # rad
-    sit_timeout: float = 10.0             # s, legs down without all contacts: a fault
-    initial_mode: str = "auto"            # auto | rest | balance
+    max_length: float                     # m, fully extended
+    max_speed: float                      # m/s command limit
+    up_speed: float                       # m/s, legs-up retraction speed
+    down_speed: float                     # m/s, legs-down speed limit
+    down_overtravel: float                # m beyond c_leg the position loop aims at
+    down_kp: float                        # 1/s, position loop
+    vel_kp: float                         # velocity loop (dimensionless)
+    vel_ki: float                         # 1/s
+    stall_speed: float                    # m/s
+    stall_time: float                     # s
+    retracted_tolerance: float            # m
+    adjust_enabled: bool
+    adjust_kp: float                      # 1/s
+    adjust_ki: float                      # 1/s^2
+    adjust_kd: float
+    adjust_tolerance: float               # rad
+    adjust_settle_time: float             # s
+    adjust_timeout: float                 # s
+    adjust_contact_speed: float           # m/s, a leg that lost its hoof contact extends
+    max_stand_tilt: float                 # rad, refuse standing up beyond
+    max_rest_speed: float                 # m/s, refuse resting above
+    max_rest_tilt: float                  # rad
+    sit_timeout: float                    # s, legs down without all contacts: a fault
+    watchdog_recovery_time: float         # s of status ok with all hoofs down ending WATCHDOG
+    initial_mode: str                     # auto | rest | balance
 
 
 class _LegVelocityLoop:
@@ -120,13 +131,15 @@ class LegController:
         self.fault = ""
         self.events: list[str] = []
         self.last_inputs: LegInputs | None = None
+        self.ok_since: float | None = None       # WATCHDOG: status ok, hoofs down since
         self.transition_log: list[tuple[float, str, str]] = []
 
     # ----------------------------------------------------------------- mode
     @property
     def mode(self) -> str:
         return {"INIT": "rest", "REST": "rest", "ADJUST": "rest", "STANDING_UP": "standing_up",
-                "SITTING_DOWN": "sitting_down", "FALLEN": "rest"}.get(self.phase, self.target_mode)
+                "SITTING_DOWN": "sitting_down", "WATCHDOG": "watchdog",
+                "FALLEN": "fallen"}.get(self.phase, self.target_mode)
 
     @property
     def balancing(self) -> bool:
@@ -141,6 +154,8 @@ class LegController:
         self.stall_since = [None, None, None]
         for loop in self.loops:
             loop.reset_integral()
+        if phase == "WATCHDOG":
+            self.ok_since = None
         if phase == "ADJUST":
             self.adjust_int = np.zeros(2)
             self.adjust_prev_err = None
@@ -156,7 +171,7 @@ class LegController:
         elif mode == "rest":
             self._enter("REST", inp.t, f"{why}: legs on the floor")
         else:
-            self.target_mode = mode if mode in BALANCING_MODES else "balance"
+            self.target_mode = mode if mode in TARGET_MODES else "balance"
             self._enter("BALANCING", inp.t, f"{why}: balancing, legs up")
 
     # ----------------------------------------------------------------- requests
@@ -169,8 +184,12 @@ class LegController:
             return False, "no state received yet"
         if self.phase == "FALLEN" or inp.status == "fallen":
             return False, "the robot has fallen (hw_sim status 'fallen'); reset the simulation first"
-        if inp.status == "watchdog":
-            return False, "hw_sim watchdog is active (no motor commands); motors are off"
+        if inp.status == "watchdog" or (self.phase == "WATCHDOG" and mode != "rest"):
+            return False, ("refused: the watchdog tripped (motors off, legs down); it clears "
+                           "once the robot rests on its legs with the motors answering again")
+        if self.phase == "WATCHDOG":
+            self._enter("REST", inp.t, "rest requested after a watchdog trip")
+            return True, "watchdog cleared on request; at rest"
         tilt = float(np.hypot(*inp.tilt))
         t = inp.t
         if mode == "rest":
@@ -233,13 +252,33 @@ class LegController:
             self._enter("FALLEN", inp.t, "hw_sim reports fallen")
         elif self.phase == "FALLEN" and inp.status == "ok":
             self.reinitialize(inp, "hw_sim status ok again")
-        elif inp.status == "watchdog" and self.phase not in ("REST", "FALLEN"):
-            self._enter("REST", inp.t, "hw_sim watchdog: motors off, legs deployed")
+        elif inp.status == "watchdog" and self.phase not in ("WATCHDOG", "FALLEN"):
+            self._enter("WATCHDOG", inp.t, f"watchdog tripped in mode {self.mode!r}: motors "
+                                           "off, legs down; latched")
         handler = getattr(self, "_" + self.phase.lower())
         return np.clip(handler(inp, dt), -self.p.max_speed, self.p.max_speed)
 
     def _fallen(self, inp, dt):
         return np.zeros(3)
+
+    def _watchdog(self, inp, dt):
+        """Legs down (the motors are off); leave for REST only after ``ok`` with every
+        hoof down for ``watchdog_recovery_time`` (hysteresis: no flapping)."""
+        p = self.p
+        if inp.status == "ok" and all(inp.hoof_contact):
+            if self.ok_since is None:
+                self.ok_since = inp.t
+            if inp.t - self.ok_since >= p.watchdog_recovery_time:
+                self._enter("REST", inp.t, "watchdog recovered: motors answering and resting "
+                                           "on the legs; set_mode to stand up again")
+                return np.zeros(3)
+        else:
+            self.ok_since = None
+        out = np.zeros(3)
+        for i, s in enumerate(inp.leg_position):
+            if not inp.hoof_contact[i] and s < p.max_length:
+                out[i] = p.down_speed
+        return out
 
     def _rest(self, inp, dt):
         # At rest with no hoof on the floor the robot stands on its ball alone (put there

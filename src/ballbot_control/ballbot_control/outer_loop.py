@@ -112,14 +112,15 @@ class Reference:
 
 @dataclass
 class OuterLimits:
-    max_lean: float = 0.1                 # rad, station keeping / velocity
-    max_lean_trajectory: float = 0.25     # rad, trajectory tracking (planned shape + compensation)
-    max_compensation: float = 0.05        # rad, trajectory feedback compensation
-    max_position_error: float = 0.5       # m
-    max_velocity: float = 1.0             # m/s
-    max_accel: float = 1.0                # m/s^2 of the velocity reference
-    max_jerk: float = 5.0                 # m/s^3 of the velocity reference
-    velocity_gain: float = 3.0            # 1/s, reference velocity approach rate
+    """Saturations of the outer loop (outer_loop.yaml)."""
+    max_lean: float                       # rad, station keeping / velocity
+    max_lean_trajectory: float            # rad, trajectory tracking (planned shape + compensation)
+    max_compensation: float               # rad, trajectory feedback compensation
+    max_position_error: float             # m
+    max_velocity: float                   # m/s
+    max_accel: float                      # m/s^2 of the velocity reference
+    max_jerk: float                       # m/s^3 of the velocity reference
+    velocity_gain: float                  # 1/s, reference velocity approach rate
 
 
 def _lean_to_cmd(lean: np.ndarray, rate=None, accel=None) -> AngleCommand:
@@ -211,13 +212,13 @@ class OuterLoop:
             return None
         if self.intent is not None and self.mode == "station_keep":
             if self.intent.push_detected(v):
-                self.events.append(f"hard push detected (speed {np.linalg.norm(v):.3f} m/s): "
+                self.events.append(f"hard push detected (speed {math.hypot(v[0], v[1]):.3f} m/s): "
                                    "yielding, new station point where the robot stops")
                 self.stop(p, v)
         if self.mode == "stopping":
             settled = self.intent.settled(t, v) if self.intent is not None else \
-                float(np.linalg.norm(v)) < 0.02
-            if settled and np.linalg.norm(self.v_ref) < 1e-3:
+                math.hypot(v[0], v[1]) < 0.02
+            if settled and math.hypot(*self.v_ref) < 1e-3:
                 self.keep_station(p)
                 self.events.append(f"station point moved to ({p[0]:.3f}, {p[1]:.3f})")
         if self.mode == "station_keep":
@@ -249,5 +250,5 @@ class OuterLoop:
 
     def _saturate(self, lean, limit, rate=None, accel=None) -> AngleCommand:
         sat = saturate_norm(lean, limit)
-        self.saturated = bool(np.linalg.norm(lean) > limit)
+        self.saturated = bool(math.hypot(*lean) > limit)
         return _lean_to_cmd(sat, rate, accel)

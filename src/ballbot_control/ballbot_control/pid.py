@@ -25,7 +25,7 @@ def clamp(value: float, limit: float) -> float:
 def saturate_norm(vec, limit: float) -> np.ndarray:
     """``vec`` scaled down (direction kept) so that its Euclidean norm is at most ``limit``."""
     v = np.asarray(vec, dtype=float)
-    n = float(np.linalg.norm(v))
+    n = math.hypot(*v) if v.shape == (2,) else float(np.linalg.norm(v))
     if n > limit > 0.0:
         return v * (limit / n)
     if limit <= 0.0:

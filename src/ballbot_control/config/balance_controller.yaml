@@ -11,8 +11,7 @@ balance_controller:
     friction_torque_smoothing: 1.0  # N m, feedback-torque width of the sign when the ball sticks
     use_feedforward: true
     max_lean_command: 0.3        # rad, safety clamp of incoming desired lean
-    stale_periods: 4             # periods without ballbot_state -> zero currents
-    sync_timeout: 0.02           # wall s to wait for the tick's body_angle_cmd
-    start_timeout: 5.0           # wall s the first tick waits for body_angle_cmd (discovery under way; = hw_sim lockstep_start_timeout)
+    stale_periods: 4             # a body_angle_cmd older than due by this many periods: balance upright
+    sync_timeout: 0.02           # wall s to wait for the body_angle_cmd due for a tick (between processes)
     outer_loop_lag: true         # use body_angle_cmd of tick k-1 at tick k
     diagnostics_period: 1.0

@@ -24,5 +24,6 @@ leg_controller:
     max_rest_speed: 0.1          # m/s
     max_rest_tilt: 0.08          # rad
     sit_timeout: 10.0            # s
+    watchdog_recovery_time: 1.0  # s of hw_sim ok with every hoof down before a watchdog trip ends (at rest)
     initial_mode: auto
     diagnostics_period: 1.0

@@ -7,5 +7,4 @@ state_estimator:
     yaw_rate_from_gyro: true
     imu_timeout_periods: 4       # periods without IMU -> state mode watchdog
     sync_timeout: 0.02           # wall s to wait for a tick's IMU/hoof message
-    start_timeout: 5.0           # wall s the first tick waits for IMU and hoofs (discovery under way; = hw_sim lockstep_start_timeout)
     diagnostics_period: 1.0      # wall s

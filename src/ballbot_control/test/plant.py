@@ -95,8 +95,11 @@ class Plant:
 
 def make_cascade(model_name="ballbot_3d", dt=0.005, intent=None, weights=None,
                  friction=(1.0, 1.0), **limits):
+    """The cores with the nodes' settings (config/*.yaml), outer limits overridden."""
+    from ballbot_control.parts import node_values
+    from ballbot_dynamics.config import build
     design = lqr.design(model_name, weights, dt=dt)
     params = load_params(model_name)
     bal = BalanceController(design, params, 20.0, 10.0, *friction)
-    outer = OuterLoop(design, OuterLimits(**limits), intent)
+    outer = OuterLoop(design, build(OuterLimits, node_values("outer_loop", limits)), intent)
     return design, bal, outer

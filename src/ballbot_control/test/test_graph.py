@@ -22,15 +22,15 @@ def _ns(msg) -> int:
     return msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
 
 
-#: wall s a controller waits for a tick's companion message: the lockstep contract
-#: (hw_sim's lockstep_timeout) rather than the real-time default 0.02 s, which a loaded
-#: 2-core machine can exceed (measured: two runs parted at 3.3 s once in three); and
-#: for the start (first tick, hw_sim's tick 0): DDS discovery under load took more than
-#: the default 5 s here (measured: the outer loop's commands reached the balance
-#: controller only after 2 s in 2 of 6 runs)
+#: wall s to wait for the start (DDS discovery on a loaded 2-core machine can take
+#: seconds) and for a tick's companion message between processes (the lockstep contract,
+#: hw_sim's lockstep_timeout, rather than the real-time 0.02 s a loaded machine exceeds)
 START_S = 30.0
-LOCKSTEP_SYNC = {n: {"sync_timeout": 2.0, "start_timeout": START_S}
-                 for n in ("state_estimator", "balance_controller")}
+LOCKSTEP_SYNC = {n: {"sync_timeout": 2.0} for n in ("state_estimator", "balance_controller")}
+#: hw_sim in lockstep waits at tick 0 for the observer's ground truth subscription too
+START_OBSERVED = {"lockstep": True, "lockstep_start_timeout": START_S,
+                  "lockstep_start_subscribers": ["joint_states", "ground_truth/state"],
+                  "initial.legs_down": False, "initial.x": 0.0, "initial.y": 0.0}
 
 
 def _observer(ros, name):
@@ -42,16 +42,14 @@ def _observer(ros, name):
 
 
 def _start_graph(graph, ros, observed, hw_params: dict):
-    """The controllers, then (once the observer has discovered the state estimator, so
-    that it is not far behind the graph in DDS discovery) hw_sim in lockstep."""
+    """The controllers, each its own process, then (once the observer has discovered
+    the state estimator) hw_sim."""
     for exe in CONTROLLERS:
         graph.start("ballbot_control", exe,
                     params={"use_sim_time": True, **LOCKSTEP_SYNC.get(exe, {})})
     ros.wait_for(lambda: graph.check_alive() or observed.get_publisher_count() > 0, 120.0,
                  "the observer to discover the state estimator")
-    graph.start("ballbot_hw_sim", "hw_sim", params={
-        "lockstep": True, "lockstep_start_timeout": START_S, "initial.legs_down": False,
-        "initial.x": 0.0, "initial.y": 0.0, **hw_params})
+    graph.start("ballbot_hw_sim", "hw_sim", params={**START_OBSERVED, **hw_params})
 
 
 def test_balances_in_lockstep_through_the_graph(graph, ros):
@@ -84,93 +82,67 @@ def test_balances_in_lockstep_through_the_graph(graph, ros):
     assert last < 0.015, f"{last * 100:.3f} cm from the start at 4 s"
 
 
-# ---------------------------------------------------------------------- determinism
+# ---------------------------------------------------------------------- one diagram
 FIELDS = ("x", "y", "vx", "vy", "roll", "pitch", "roll_rate", "pitch_rate", "yaw", "yaw_rate",
           "theta_x", "theta_y", "theta_x_rate", "theta_y_rate")
 
 
 def _values(m) -> tuple:
-    return tuple(float(getattr(m, f)) for f in FIELDS) + (m.mode,)
+    return tuple(float(getattr(m, f)) for f in FIELDS)
 
 
 def _start_container(graph, hw_params: dict):
-    """hw_sim and the controllers in one ``container`` process (compose:=all), each
-    node's parameters addressed to it by name, as ``_start_graph`` gives them."""
+    """hw_sim and the controllers in one ``container`` process (the default layout),
+    each node's parameters addressed to it by name."""
     from ballbot_bringup.graph import param_text
 
-    params = {"hw_sim": {"lockstep": True, "lockstep_start_timeout": START_S,
-                         "initial.legs_down": False, "initial.x": 0.0, "initial.y": 0.0,
-                         **hw_params}}
+    params = {"hw_sim": {**START_OBSERVED, **hw_params}}
     for exe in CONTROLLERS:
-        params[exe] = {"use_sim_time": True, **LOCKSTEP_SYNC.get(exe, {})}
+        params[exe] = {"use_sim_time": True}
     ros_args = [arg for node, p in params.items() for key, value in p.items()
                 for arg in ("-p", f"{node}:{key}:={param_text(value)}")]
     graph.start("ballbot_bringup", "container", args=["hw_sim", *CONTROLLERS, "--ros-args", *ros_args])
 
 
-def _lockstep_run(ros, log_dir, seconds: float, container: bool = False):
-    """One run of the graph (lockstep, seed 3; processes, or with ``container`` all in
-    one process): {stamp: values} of the ground truth and of the estimate up to
-    ``seconds``."""
-    from ballbot_bringup.testing import GraphHarness
+def test_the_composed_graph_computes_what_the_closed_loop_computes(graph, ros):
+    """The default layout (hw_sim and the controller nodes in one process, messages
+    handed over in-process) in lockstep gives, tick by tick, bitwise the same ground
+    truth as ``closed_loop.simulate`` stepping the Simulator and the ControlStack with
+    the same seed: the node graph and the ROS-free diagram are one computation."""
+    from ballbot_bringup.closed_loop import make_simulator, simulate
 
-    node = _observer(ros, f"observer_{log_dir.name}")
-    truth, est = {}, {}
-    node.create_subscription(BallbotState, "ground_truth/state",
-                             lambda m: truth.setdefault(_ns(m), _values(m)), RELIABLE)
-    est_sub = node.create_subscription(BallbotState, "ballbot_state",
-                                       lambda m: est.setdefault(_ns(m), _values(m)), RELIABLE)
-    ros.add(node)
-    graph = GraphHarness(log_dir)
-    try:
-        # paced at real time (it changes no result): the observer's ground-truth
-        # subscription has time to be discovered long before the last 0.5 s compared
-        hw = {"initial.pitch": 0.02, "seed": 3, "lockstep_pace": 1.0}
-        if container:
-            _start_container(graph, hw)
-        else:
-            _start_graph(graph, ros, est_sub, hw)
-        ros.wait_for(lambda: graph.check_alive() or (est and max(est) >= seconds * 1e9), 150.0,
-                     f"{seconds} simulated seconds")
-    finally:
-        graph.stop()
-    return ({k: v for k, v in truth.items() if k <= seconds * 1e9},
-            {k: v for k, v in est.items() if k <= seconds * 1e9})
-
-
-def test_lockstep_runs_with_the_same_seed_are_identical_in_any_deployment(ros, tmp_path):
-    """Same seed, lockstep, processes started in whatever order the OS schedules them:
-    the ground truth (every float of the simulated robot) and the estimate are bitwise
-    the same in two runs, tick by tick, through the tick-0 re-sends and the start; and
-    the same again with every node in one container process, where the messages go
-    in-process in another order (ballbot_common.intra_process)."""
-    seconds = 5.0
-    ticks = int(round(seconds * 200)) + 1
-    a_truth, a_est = _lockstep_run(ros, tmp_path / "a", seconds)
-    runs = {"processes again": _lockstep_run(ros, tmp_path / "b", seconds),
-            "container": _lockstep_run(ros, tmp_path / "c", seconds, container=True)}
-    for run, (b_truth, b_est) in runs.items():
-        compared = {}
-        for name, a, b in (("ground truth", a_truth, b_truth), ("estimate", a_est, b_est)):
-            common = sorted(set(a) & set(b))
-            differ = [k for k in common if a[k] != b[k]]
-            assert not differ, (f"{run}, {name}: {len(differ)} of {len(common)} ticks differ, "
-                                f"the first at t = {differ[0] * 1e-9:.3f} s: "
-                                f"{a[differ[0]]} != {b[differ[0]]}")
-            compared[name] = common
-        print(f"\n{run}: identical: {len(compared['ground truth'])} ticks of ground truth "
-              f"and {len(compared['estimate'])} of the estimate (of {ticks})")
-        # the observer is not part of lockstep: it may lose a message under load, and it
-        # discovers a container (which starts at once, nothing to discover within it)
-        # seconds after its start (2.7 s measured). A difference at any tick carries
-        # over to every later one (integrators, the plant), so late ticks suffice there
-        assert len(compared["estimate"]) > (200 if run == "container" else 0.9 * ticks)
-        assert sum(k >= (seconds - 0.5) * 1e9 for k in compared["ground truth"]) > 50
+    seconds, seed, pitch = 3.0, 3, 0.02
+    obs = _observer(ros, "observer")
+    truth = {}
+    obs.create_subscription(BallbotState, "ground_truth/state",
+                            lambda m, d=truth: d.setdefault(_ns(m), _values(m)), RELIABLE)
+    ros.add(obs)
+    _start_container(graph, {"initial.pitch": pitch, "seed": seed})
+    ros.wait_for(lambda: graph.check_alive() or (truth and max(truth) >= seconds * 1e9), 150.0,
+                 f"{seconds} simulated seconds")
+    got = dict(truth)
+    sim = make_simulator(seed=seed, overrides={"initial.pitch": pitch})
+    log = simulate(seconds, sim=sim)
+    expected = {int(round(t * 1e9)): tuple(float(log.truth[k][i]) if k in log.truth else None
+                                           for k in ("x", "y", "vx", "vy", "roll", "pitch"))
+                for i, t in enumerate(log.t)}
+    compared = [k for k in sorted(expected) if k in got]
+    # the observer is not part of lockstep (a KEEP_LAST writer outruns it under load);
+    # a difference at any tick carries over to every later one (integrators, the
+    # plant), so late ticks suffice
+    assert len(compared) > 100 and sum(k >= (seconds - 0.5) * 1e9 for k in compared) > 50, \
+        (len(compared), len(expected))
+    picked = lambda v: (v[0], v[1], v[2], v[3], v[4], v[5])      # x y vx vy roll pitch
+    differ = [k for k in compared if picked(got[k]) != expected[k]]
+    assert not differ, (f"{len(differ)} of {len(compared)} ticks differ, the first at "
+                        f"{differ[0] * 1e-9:.3f} s: {picked(got[differ[0]])} != {expected[differ[0]]}")
+    print(f"\nidentical: {len(compared)} ticks of ground truth (of {len(expected)})")
 
 
 # ---------------------------------------------------------------------- hw_sim/reset
 def test_reset_re_anchors_odom_at_the_first_tick_after_it(graph, ros):
-    """hw_sim/reset while moving in velocity mode: the estimate of the first tick after
+    """hw_sim/reset while moving in velocity mode, in the default layout in real time:
+    the estimate of the first tick after
     the reset is exactly at the odom origin, and from there it tracks the ground truth
     relative to the new start (odom = the drive unit's frame at the reset yaw) as well
     as it tracked the start before: the rate filters restarted too."""
@@ -185,12 +157,13 @@ def test_reset_re_anchors_odom_at_the_first_tick_after_it(graph, ros):
                             lambda m, d=truth: d.setdefault(_ns(m), m), RELIABLE)
     est_sub = obs.create_subscription(BallbotState, "ballbot_state",
                                       lambda m, d=est: d.setdefault(_ns(m), m), RELIABLE)
-    obs.create_subscription(HoofContacts, "hoof_contacts", markers.append, RELIABLE)
+    from ballbot_common.qos import SENSOR      # a sensor stream: best effort in real time
+    obs.create_subscription(HoofContacts, "hoof_contacts", markers.append, SENSOR)
     mode_cli = obs.create_client(SetMode, "set_mode")
     reset_cli = obs.create_client(ResetSimulation, "hw_sim/reset")
     vel = obs.create_publisher(Twist, "cmd_vel", 10)
     ros.add(obs)
-    _start_graph(graph, ros, est_sub, {"lockstep_pace": 1.0, "seed": 5})
+    _start_container(graph, {"lockstep": False, "seed": 5})
     live_truth = truth                  # (the name is rebound to copies below)
     now = lambda: max(live_truth) * 1e-9 if live_truth else 0.0
 
@@ -238,7 +211,7 @@ def test_reset_re_anchors_odom_at_the_first_tick_after_it(graph, ros):
     first = max(_ns_time(m.reset_stamp) for m in markers)
     P = 5_000_000
     assert t_call < first * 1e-9 < t_reset + 0.5     # (the observer lags a little)
-    assert f"odom re-anchored at t = {first * 1e-9:.3f} s" in graph.output("state_estimator")
+    assert f"odom re-anchored at t = {first * 1e-9:.3f} s" in graph.output("container")
     # the observer is not part of lockstep: it may (rarely) miss a message
     k1 = first if first in truth and first in est else first + P
     assert k1 in truth and k1 in est, "the observer missed the ticks after the reset"

@@ -3,13 +3,17 @@ import numpy as np
 import pytest
 
 from ballbot_control.legs import LegController, LegInputs, LegParams
+from ballbot_control.parts import node_values
+from ballbot_dynamics.config import build
 
 K = np.array([[0.0, -0.3], [0.26, 0.15], [-0.26, 0.15]])
 C = np.array([0.12, 0.12, 0.12])
 
 
 def make(**kw):
-    return LegController(LegParams(K_leg=K, c_leg=C, **kw))
+    """leg_controller.yaml's settings (with ``kw``) on this test's leg map."""
+    return LegController(build(LegParams, node_values("leg_controller", kw),
+                               given={"K_leg": K, "c_leg": C, "max_length": 0.4}))
 
 
 class World:
@@ -133,9 +137,31 @@ def test_mode_changes_while_balancing_and_watchdog():
     assert c.request("navigate")[0] and c.mode == "navigate"
     w.status = "watchdog"
     c.step(w.inputs())
-    assert c.mode == "rest"
+    assert c.mode == "watchdog"
     ok, msg = c.request("balance")
     assert not ok and "watchdog" in msg
+
+
+def test_a_watchdog_trip_latches_and_recovers_to_rest_with_hysteresis():
+    """The trip latches 'watchdog' whatever the status does (no flapping back to a
+    balancing mode); it ends at rest, reported, only after the status has been ok with
+    every hoof down for watchdog_recovery_time; the user's mode is not restored."""
+    w = World(legs=[0, 0, 0])
+    c = make(watchdog_recovery_time=1.0)
+    c.step(w.inputs())
+    assert c.request("velocity")[0]
+    w.status = "watchdog"
+    modes = []
+    for i in range(40):                       # the status flickers while the legs go down
+        w.status = "watchdog" if i % 3 == 0 else "ok"
+        run(c, w, 0.05)
+        modes.append(c.mode)
+    assert set(modes) == {"watchdog"}
+    assert c.request("velocity")[0] is False   # refused while latched
+    w.status = "ok"
+    run(c, w, 5.0)                            # legs down (they extend in WATCHDOG), ok for 1 s
+    assert all(w.down) and c.mode == "rest" and c.phase == "REST"
+    assert ("WATCHDOG", "REST") in [(a, b) for _, a, b in c.transition_log]
 
 
 def test_reset_onto_the_ball_while_resting_rebalances():

@@ -2,20 +2,17 @@
 import math
 
 import pytest
-from rclpy.parameter import Parameter
 from ballbot_msgs.msg import BallbotState, BallMotorCommand, BodyAngleCommand, LegCommand
 from ballbot_msgs.srv import SetMode
 from sensor_msgs.msg import Imu, JointState
 from std_msgs.msg import String
 
+from ballbot_common.qos import CONTROL as CONTROL_QOS, LATCHED as LATCHED_QOS
+from ballbot_common.stamps import to_stamp as ns_to_stamp
 from ballbot_control.nodes.balance_controller import BalanceControllerNode
-from ballbot_control.nodes.common import CONTROL_QOS, LATCHED_QOS, ns_to_stamp
 from ballbot_control.nodes.leg_controller import LegControllerNode
 from ballbot_control.nodes.outer_loop import OuterLoopNode
 from ballbot_control.nodes.state_estimator import StateEstimatorNode
-
-#: no companion publishers in these tests: the first tick need not wait for them long
-QUICK_START = {"parameter_overrides": [Parameter("start_timeout", value=0.2)]}
 
 
 def _collector(node, msg_type, topic, qos=CONTROL_QOS):
@@ -34,7 +31,7 @@ def _state(k_ns, mode="balance", **fields):
 
 
 def test_balance_controller_answers_with_the_stamp_and_the_right_sign(ros):
-    ros.add(BalanceControllerNode(context=ros.context, **QUICK_START))
+    ros.add(BalanceControllerNode(context=ros.context))
     helper = ros.node("helper")
     got = _collector(helper, BallMotorCommand, "ball_motor_cmd")
     pub = helper.create_publisher(BallbotState, "ballbot_state", CONTROL_QOS)
@@ -63,8 +60,6 @@ def test_balance_controller_pairs_the_outer_command(ros):
     pub = helper.create_publisher(BallbotState, "ballbot_state", CONTROL_QOS)
     cmd_pub = helper.create_publisher(BodyAngleCommand, "body_angle_cmd", CONTROL_QOS)
     ros.wait_for(lambda: pub.get_subscription_count() > 0 and cmd_pub.get_subscription_count() > 0, 10)
-    import time
-    time.sleep(1.2)                                    # publisher cache refresh
     period = 5_000_000
     c = BodyAngleCommand()
     c.header.stamp = ns_to_stamp(10 * period)
@@ -78,7 +73,7 @@ def test_balance_controller_pairs_the_outer_command(ros):
 
 
 def test_estimator_stamps_and_goes_watchdog_without_imu(ros):
-    ros.add(StateEstimatorNode(context=ros.context, **QUICK_START))
+    ros.add(StateEstimatorNode(context=ros.context))
     helper = ros.node("helper")
     got = _collector(helper, BallbotState, "ballbot_state")
     js_pub = helper.create_publisher(JointState, "joint_states", CONTROL_QOS)
@@ -162,71 +157,24 @@ def test_set_mode_refusals_and_accepts(ros):
     assert not r.success and "fallen" in r.message
 
 
-def _count_calls(obj, name):
-    calls = []
-    inner = getattr(obj, name)
-
-    def counted(*args, **kwargs):
-        calls.append(args)
-        return inner(*args, **kwargs)
-    setattr(obj, name, counted)
-    return calls
-
-
-def _node_case(which):
-    from ballbot_msgs.msg import ArmCommand, YawCommand
-    from ballbot_control.nodes.arm_controller import ArmControllerNode
-    from ballbot_control.nodes.yaw_controller import YawControllerNode
-    return {
-        "balance_controller": (BalanceControllerNode, BallMotorCommand, "ball_motor_cmd", "ctrl", "step"),
-        "outer_loop": (OuterLoopNode, BodyAngleCommand, "body_angle_cmd", "loop", "step"),
-        "yaw_controller": (YawControllerNode, YawCommand, "yaw_cmd", "ctrl", "step"),
-        "leg_controller": (LegControllerNode, LegCommand, "leg_cmd", "ctrl", "step"),
-        "arm_controller": (ArmControllerNode, ArmCommand, "arm_cmd", "ctrl", "step"),
-    }[which]
-
-
-@pytest.mark.parametrize("which", ["balance_controller", "outer_loop", "yaw_controller",
-                                   "leg_controller", "arm_controller"])
-def test_a_repeated_state_is_answered_from_the_cache_without_a_step(ros, which):
-    """hw_sim re-sends tick 0 until every controller answered: each copy gets the same
-    answer, and the controller (integrators, filters, transitions) steps once per tick."""
-    cls, out_type, topic, owner, method = _node_case(which)
-    node = ros.add(cls(context=ros.context, **(QUICK_START if which == "balance_controller" else {})))
-    steps = _count_calls(getattr(node, owner), method)
+def test_a_watchdog_trip_latches_the_mode(ros):
+    """hw_sim's watchdog: the leg controller latches 'watchdog' (published once) and
+    refuses to stand up, whatever the status does next (issue: no flapping)."""
+    ros.add(LegControllerNode(context=ros.context))
     helper = ros.node("helper")
-    got = _collector(helper, out_type, topic)
+    modes = _collector(helper, String, "mode", LATCHED_QOS)
+    legs = _collector(helper, LegCommand, "leg_cmd")
     pub = helper.create_publisher(BallbotState, "ballbot_state", CONTROL_QOS)
-    ros.wait_for(lambda: pub.get_subscription_count() > 0, 10)
+    status = helper.create_publisher(String, "hw_sim/status", LATCHED_QOS)
+    ros.wait_for(lambda: pub.get_subscription_count() > 0 and status.get_subscription_count() > 0, 10)
     period = 5_000_000
-    t0 = 1_000_000_000            # (the balance controller's wall-clock watchdog stamps others)
-    tick = lambda k: [m for m in got if m.header.stamp.sec == 1 and m.header.stamp.nanosec == k]
-    for copy in range(3):
-        pub.publish(_state(t0, pitch=0.01, roll_rate=0.1, x=0.01))
-        ros.wait_for(lambda: len(tick(0)) > copy, 10, f"answer to copy {copy}")
-    assert len(steps) == 1
-    first = tick(0)
-    assert first[0] == first[1] == first[2]
-    pub.publish(_state(t0 + period, pitch=0.012, roll_rate=0.1, x=0.01))
-    ros.wait_for(lambda: tick(period), 10, "answer to the next tick")
-    assert len(steps) == 2
-
-
-def test_estimator_answers_repeated_joint_states_from_the_cache(ros):
-    node = ros.add(StateEstimatorNode(context=ros.context, **QUICK_START))
-    updates = _count_calls(node.est, "update")
-    helper = ros.node("helper")
-    got = _collector(helper, BallbotState, "ballbot_state")
-    js_pub = helper.create_publisher(JointState, "joint_states", CONTROL_QOS)
-    imu_pub = helper.create_publisher(Imu, "imu/data", CONTROL_QOS)
-    ros.wait_for(lambda: js_pub.get_subscription_count() > 0 and imu_pub.get_subscription_count() > 0, 10)
-    imu = Imu()
-    imu.orientation.w = 1.0
-    imu_pub.publish(imu)
-    js = JointState()
-    js.name = ["ball_x", "ball_y", "yaw"]
-    js.position = [0.1, 0.0, 0.0]
-    for copy in range(3):
-        js_pub.publish(js)
-        ros.wait_for(lambda: len(got) > copy, 10, f"state for copy {copy}")
-    assert len(updates) == 1 and got[0] == got[1] == got[2]
+    pub.publish(_state(period, mode=""))
+    ros.wait_for(lambda: modes and modes[-1].data == "balance", 10, "auto balance")
+    status.publish(String(data="watchdog"))
+    for k in range(2, 30):
+        if k == 10:
+            status.publish(String(data="ok"))          # motors answering again, hoofs up
+        pub.publish(_state(k * period, mode="watchdog" if k < 10 else ""))
+        ros.wait_for(lambda: len(legs) >= k, 10, f"leg_cmd {k}")
+    assert [m.data for m in modes] == ["balance", "watchdog"]
+    assert max(legs[-1].velocity) > 0                  # the legs go down

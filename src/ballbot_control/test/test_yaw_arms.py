@@ -5,6 +5,8 @@ import numpy as np
 import pytest
 
 from ballbot_dynamics import load_model, load_params
+from ballbot_control.parts import node_values
+from ballbot_dynamics.config import build
 from ballbot_control.arms import ArmController, ArmGains, JointTrajectorySampler
 from ballbot_control.yaw import YawController, YawGains
 from ballbot_control.outer_loop import ArmCompensation
@@ -52,7 +54,7 @@ def test_arm_motion_tracked_while_balancing():
     plant = Plant("ballbot_3d_arms", dt=dt)
     _, bal, outer = make_cascade("ballbot_3d_arms", dt=dt)
     outer.keep_station([0.0, 0.0])
-    arms = ArmController(load_model("ballbot_3d_arms"), ArmGains())
+    arms = ArmController(load_model("ballbot_3d_arms"), build(ArmGains, node_values("arm_controller")))
     comp = ArmCompensation(load_model("ballbot_3d_arms"))
     times = np.arange(0, 2.0001, 0.02)
     qdes = np.where(times <= 1.0, _min_jerk(times, 1.0), 1 - _min_jerk(times - 1.0, 1.0)) * math.pi / 2

@@ -26,12 +26,14 @@ __all__ = ["LaserConfig", "grid_segments", "box_segments", "cast_rays", "Laser"]
 
 @dataclass(frozen=True)
 class LaserConfig:
-    angle_min: float = -math.pi / 2      # rad, relative to the laser's heading
-    angle_max: float = math.pi / 2
-    angle_increment: float = math.radians(0.36)
-    range_min: float = 0.02              # m
-    range_max: float = 5.6               # m
-    noise: float = 0.0                   # m, standard deviation of Gaussian range noise
+    """The scanner (hw_sim.yaml ``laser``)."""
+    rate: float                          # Hz, scans per second (divides the control rate)
+    angle_min: float                     # rad, first beam relative to the laser's heading
+    angle_max: float                     # rad, last beam
+    angle_increment: float               # rad, beam spacing
+    range_min: float                     # m, closer readings are -inf
+    range_max: float                     # m, no return beyond (+inf)
+    noise: float                         # m, standard deviation of Gaussian range noise
 
     @property
     def count(self) -> int:

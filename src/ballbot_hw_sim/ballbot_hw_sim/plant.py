@@ -33,7 +33,7 @@ The whole step (4 RK4 stages) is one CasADi Function compiled to C by
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
@@ -43,7 +43,7 @@ from ballbot_dynamics.fastcall import FastFunction
 from ballbot_dynamics.kinematics import body_rotation
 from ballbot_dynamics.lagrange import spd_solve
 
-from .legs import LegGeometry, hoof_heights_expr
+from ballbot_dynamics.legs import LegGeometry, hoof_heights_expr
 
 __all__ = ["PlantConfig", "Plant", "rz_sym"]
 
@@ -55,17 +55,18 @@ def rz_sym(a):
 
 @dataclass(frozen=True)
 class PlantConfig:
-    friction: bool = True
-    yaw_viscous: float = 0.0
-    yaw_coulomb: float = 0.0
-    yaw_smoothing: float = 0.01
-    leg_stiffness: float = 2e5
-    leg_damping: float = 6e3
-    leg_stall_force: float = 600.0
-    arm_lower: tuple = field(default_factory=tuple)
-    arm_upper: tuple = field(default_factory=tuple)
-    arm_limit_stiffness: float = 500.0
-    arm_limit_damping: float = 20.0
+    """The physical constants the compiled step integrates (from ``sim_config.SimConfig``)."""
+    friction: bool                # the model's ball friction D_c, D_v
+    yaw_viscous: float            # N m s/rad
+    yaw_coulomb: float            # N m
+    yaw_smoothing: float          # rad/s, tanh width of the yaw Coulomb term
+    leg_stiffness: float          # N/m, hoof/floor contact spring
+    leg_damping: float            # N s/m
+    leg_stall_force: float        # N, an extending screw motor stalls at this hoof force
+    arm_lower: tuple              # rad, joint limits (arms model)
+    arm_upper: tuple
+    arm_limit_stiffness: float    # N m/rad
+    arm_limit_damping: float      # N m s/rad
 
 
 class Plant:

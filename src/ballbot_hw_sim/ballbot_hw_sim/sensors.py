@@ -69,12 +69,13 @@ def quaternion_from_euler(roll: float, pitch: float, yaw: float) -> tuple[float,
 
 @dataclass(frozen=True)
 class ImuConfig:
-    orientation_noise: float = 0.0          # rad, std
-    orientation_bias: Sequence[float] = (0.0, 0.0, 0.0)
-    gyro_noise: float = 0.0                 # rad/s
-    gyro_bias: Sequence[float] = (0.0, 0.0, 0.0)
-    accel_noise: float = 0.0                # m/s^2
-    accel_bias: Sequence[float] = (0.0, 0.0, 0.0)
+    """The IMU's errors (hw_sim.yaml ``imu``)."""
+    orientation_noise: float                # rad, std of the filtered roll/pitch/yaw
+    orientation_bias: tuple                 # rad, roll, pitch, yaw
+    gyro_noise: float                       # rad/s, std
+    gyro_bias: tuple                        # rad/s, body x, y, z
+    accel_noise: float                      # m/s^2, std
+    accel_bias: tuple                       # m/s^2, body x, y, z
 
 
 @dataclass

@@ -34,34 +34,23 @@ import casadi as ca
 import numpy as np
 
 from ballbot_dynamics import drive, load_model
+from ballbot_dynamics import legs as legs_mod
 from ballbot_dynamics.fastcall import FastFunction
 from ballbot_dynamics.kinematics import body_angular_velocity, body_rotation
-from ballbot_common.node_params import node_defaults
+from ballbot_dynamics.robot import Robot, load_robot
 
-from . import legs as legs_mod
-from .laser import Laser, LaserConfig
+from .laser import Laser
 from .maps import OccupancyMap, load_map
 from .obstacles import Obstacle, ObstacleSet
 from .plant import Plant, PlantConfig, rz_sym
-from .sensors import ImuConfig, ImuModel, ImuReading, quantize_each, rot_z
+from .sensors import ImuModel, ImuReading, quantize_each, rot_z
+from .sim_config import MODELS, SimConfig, sim_config
 
-__all__ = ["Simulator", "CommandResult", "Measurement", "default_config", "ARM_JOINTS",
-           "MODELS", "STATUS_OK", "STATUS_WATCHDOG", "STATUS_FALLEN"]
+__all__ = ["Simulator", "CommandResult", "Measurement", "ARM_JOINTS", "MODELS",
+           "STATUS_OK", "STATUS_WATCHDOG", "STATUS_FALLEN"]
 
-PACKAGE = "ballbot_hw_sim"
-MODELS = ("ballbot_3d", "ballbot_3d_arms")
 ARM_JOINTS = ("arm_left_1", "arm_left_2", "arm_right_1", "arm_right_2")
 STATUS_OK, STATUS_WATCHDOG, STATUS_FALLEN = "ok", "watchdog", "fallen"
-
-
-def default_config(overrides: Mapping[str, Any] | None = None) -> dict:
-    """The flattened ``hw_sim`` parameters of config/hw_sim.yaml, updated by ``overrides``."""
-    cfg = node_defaults(PACKAGE, "hw_sim")
-    for key, value in (overrides or {}).items():
-        if key not in cfg:
-            raise KeyError(f"unknown hw_sim parameter {key!r}")
-        cfg[key] = value
-    return cfg
 
 
 @dataclass
@@ -96,65 +85,45 @@ def _finite(values) -> bool:
 
 
 class Simulator:
-    """Fixed-step simulation of the ballbot hardware (see module docstring)."""
+    """Fixed-step simulation of the ballbot hardware (see module docstring).
 
-    def __init__(self, config: Mapping[str, Any] | None = None, grid: OccupancyMap | None = None,
+    ``config``: a ``SimConfig`` (default: config/hw_sim.yaml's); ``grid``: the map the
+    laser sees (default: the configured map, unless ``load_grid`` is False: no walls).
+    """
+
+    def __init__(self, config: SimConfig | None = None, grid: OccupancyMap | None = None,
                  load_grid: bool = True):
-        cfg = default_config() if config is None else dict(config)
-        self.cfg = cfg
-        model_name = cfg["model"]
-        if model_name not in MODELS:
-            raise ValueError(f"model must be one of {MODELS}, got {model_name!r}")
-        physics_rate, control_rate = int(cfg["physics_rate"]), int(cfg["control_rate"])
-        if physics_rate <= 0 or control_rate <= 0 or physics_rate % control_rate:
-            raise ValueError("physics_rate must be a positive multiple of control_rate")
-        if 1_000_000_000 % physics_rate:
-            raise ValueError("physics_rate must divide 1e9 (integer-nanosecond ticks)")
-        self.physics_rate, self.control_rate = physics_rate, control_rate
-        self.dt = 1.0 / physics_rate
-        self.dt_ns = 1_000_000_000 // physics_rate
-        self.substeps = physics_rate // control_rate
+        cfg = sim_config() if config is None else config
+        if not isinstance(cfg, SimConfig):
+            raise TypeError(f"Simulator takes a SimConfig (sim_config(...)), got {type(cfg).__name__}")
+        self.config = cfg
+        self.physics_rate, self.control_rate = cfg.physics_rate, int(cfg.control_rate)
+        self.dt = 1.0 / cfg.physics_rate
+        self.dt_ns = 1_000_000_000 // cfg.physics_rate
+        self.substeps = cfg.physics_rate // self.control_rate
         self.control_period_ns = self.dt_ns * self.substeps
-        laser_rate = float(cfg["laser.rate"])
-        ratio = control_rate / laser_rate if laser_rate > 0 else 0
-        if laser_rate <= 0 or abs(ratio - round(ratio)) > 1e-9:
-            raise ValueError("laser.rate must divide control_rate")
-        self.laser_every = int(round(ratio))
+        self.laser_every = int(round(self.control_rate / cfg.laser.rate))
 
-        smoothing = float(cfg["coulomb_smoothing"])
-        self.model = load_model(model_name, {"coulomb_smoothing": smoothing})
+        self.model = load_model(cfg.model, {"coulomb_smoothing": cfg.coulomb_smoothing})
         self.params = self.model.params
-        self.has_arms = model_name == "ballbot_3d_arms"
-        self.leg_geometry = legs_mod.LegGeometry(
-            azimuths=tuple(float(a) for a in cfg["legs.azimuths"]),
-            attach_radius=float(cfg["legs.attach_radius"]),
-            attach_height=float(cfg["legs.attach_height"]), splay=float(cfg["legs.splay"]),
-            max_length=float(cfg["legs.max_length"]), ball_radius=float(self.params["r"]))
+        self.robot: Robot = load_robot(cfg.model)
+        self.has_arms = cfg.model == "ballbot_3d_arms"
+        self.leg_geometry = self.robot.legs
         plant_cfg = PlantConfig(
-            friction=bool(cfg["friction"]), yaw_viscous=float(cfg["yaw.viscous"]),
-            yaw_coulomb=float(cfg["yaw.coulomb"]), yaw_smoothing=float(cfg["yaw.smoothing"]),
-            leg_stiffness=float(cfg["legs.stiffness"]), leg_damping=float(cfg["legs.damping"]),
-            leg_stall_force=float(cfg["legs.stall_force"]),
-            arm_lower=tuple(float(v) for v in cfg["arms.lower"]),
-            arm_upper=tuple(float(v) for v in cfg["arms.upper"]),
-            arm_limit_stiffness=float(cfg["arms.limit_stiffness"]),
-            arm_limit_damping=float(cfg["arms.limit_damping"]))
+            friction=cfg.friction, yaw_viscous=cfg.yaw.viscous, yaw_coulomb=cfg.yaw.coulomb,
+            yaw_smoothing=cfg.yaw.smoothing, leg_stiffness=cfg.legs.stiffness,
+            leg_damping=cfg.legs.damping, leg_stall_force=cfg.legs.stall_force,
+            arm_lower=cfg.arms.lower, arm_upper=cfg.arms.upper,
+            arm_limit_stiffness=cfg.arms.limit_stiffness,
+            arm_limit_damping=cfg.arms.limit_damping)
         self.plant = Plant(self.model, self.leg_geometry, plant_cfg, self.dt)
         self._build_sensor_function()
 
-        self.imu = ImuModel(ImuConfig(
-            orientation_noise=float(cfg["imu.orientation_noise"]),
-            orientation_bias=tuple(cfg["imu.orientation_bias"]),
-            gyro_noise=float(cfg["imu.gyro_noise"]), gyro_bias=tuple(cfg["imu.gyro_bias"]),
-            accel_noise=float(cfg["imu.accel_noise"]), accel_bias=tuple(cfg["imu.accel_bias"])))
-        if grid is None and load_grid and cfg.get("map"):
-            grid = load_map(cfg["map"])
+        self.imu = ImuModel(cfg.imu)
+        if grid is None and load_grid and cfg.map:
+            grid = load_map(cfg.map)
         self.grid = grid
-        self.laser = Laser(LaserConfig(
-            angle_min=float(cfg["laser.angle_min"]), angle_max=float(cfg["laser.angle_max"]),
-            angle_increment=float(cfg["laser.angle_increment"]),
-            range_min=float(cfg["laser.range_min"]), range_max=float(cfg["laser.range_max"]),
-            noise=float(cfg["laser.noise"])), grid)
+        self.laser = Laser(cfg.laser, grid)
         self.obstacles = ObstacleSet()
         self.joint_names = ["ball_x", "ball_y", "yaw", "leg_1", "leg_2", "leg_3"]
         if self.has_arms:
@@ -163,11 +132,12 @@ class Simulator:
             self.arm_u_idx = [int(np.nonzero(self.model.B[i])[0][0]) for i in self.arm_q_idx]
         self.theta_u_idx = [int(np.nonzero(self.model.B[i])[0][0]) for i in self.plant.i_theta]
 
-        self._watchdog_ticks = int(round(float(cfg["safety.watchdog_timeout"]) * physics_rate))
-        self._cos_fall = math.cos(float(cfg["safety.fall_angle"]))
-        self._deploy_speed = float(cfg["legs.deploy_speed"])
-        self._switch_travel = float(cfg["legs.switch_travel"])
-        self._body_reaction = bool(cfg["drive.body_reaction"])
+        enc = cfg.encoders
+        self._resolutions = np.array([enc.ball_resolution] * 2 + [enc.yaw_resolution]
+                                     + [enc.leg_resolution] * 3
+                                     + ([enc.arm_resolution] * 4 if self.has_arms else []))
+        self._watchdog_ticks = int(round(cfg.safety.watchdog_timeout * cfg.physics_rate))
+        self._cos_fall = math.cos(cfg.safety.fall_angle)
         self._zero4 = np.zeros(4)
         self._drive_currents = None
         self._drive_forces = None
@@ -175,9 +145,11 @@ class Simulator:
         self._weight = (p["m_b"] + p["m_w"] + (2 * p["m_a"] if self.has_arms else 0.0)) * p["g"]
         self._liftoff = False
         self.tick = 0                  # physics ticks since start (never reset)
-        self.seed(int(cfg["seed"]))
-        self.reset(cfg["initial.x"], cfg["initial.y"], cfg["initial.yaw"], cfg["initial.roll"],
-                   cfg["initial.pitch"], cfg["initial.legs_down"])
+        self.seed(cfg.seed)
+        init = cfg.initial
+        result = self.reset(init.x, init.y, init.yaw, init.roll, init.pitch, init.legs_down)
+        if not result.accepted:
+            raise ValueError(f"hw_sim initial state: {result.message}")
 
     # -- construction helpers -----------------------------------------------------------
     def _build_sensor_function(self) -> None:
@@ -189,7 +161,7 @@ class Simulator:
         R = body_rotation(q[self.plant.i_phi_x], q[self.plant.i_phi_y])
         Rb = ca.mtimes(R, rz_sym(psi))
         center = ca.vertcat(model.f_position(q), 0)
-        imu = center + ca.mtimes(Rb, ca.DM([0, 0, float(self.cfg["imu.height"])]))
+        imu = center + ca.mtimes(Rb, ca.DM([0, 0, self.robot.imu_height]))
         J = ca.jacobian(imu, Q)
         v = ca.mtimes(J, QD)
         a = ca.jtimes(v, Q, QD) + ca.mtimes(J, QDD)
@@ -197,8 +169,8 @@ class Simulator:
         f_body = ca.mtimes(Rb.T, a + ca.DM([0, 0, g]))
         w_body = body_angular_velocity(Rb, Q, QD)
         r = float(self.params["r"])
-        laser = center + ca.mtimes(Rb, ca.DM([float(self.cfg["laser.forward"]), 0,
-                                              float(self.cfg["laser.height"]) - r]))
+        laser = center + ca.mtimes(Rb, ca.DM([self.robot.laser_forward, 0,
+                                              self.robot.laser_height - r]))
         vc = ca.jtimes(center, q, qd)
         self._sensor_f = ca.Function(
             "hw_sim_sensors", [q, qd, qdd, psi, psid, psidd],
@@ -217,13 +189,18 @@ class Simulator:
 
     # -- state ------------------------------------------------------------------------
     def reset(self, x: float = 0.0, y: float = 0.0, yaw: float = 0.0, roll: float = 0.0,
-              pitch: float = 0.0, legs_down: bool = True) -> CommandResult:
-        """Put the robot at (x, y, yaw) in the map, body lean (roll, pitch), at rest."""
-        values = dict(x=x, y=y, yaw=yaw, roll=roll, pitch=pitch)
+              pitch: float = 0.0, legs_down: bool = True, vx: float = 0.0,
+              vy: float = 0.0) -> CommandResult:
+        """Put the robot at (x, y, yaw) in the map, body lean (roll, pitch), the ball
+        rolling at (vx, vy) m/s (map frame; only while balancing, legs up) with the body
+        not rotating; refused (nothing changes) with the reason when impossible."""
+        values = dict(x=x, y=y, yaw=yaw, roll=roll, pitch=pitch, vx=vx, vy=vy)
         for key, value in values.items():
             if not _finite([value]):
                 return CommandResult(False, message=f"reset: {key} must be finite, got {value!r}")
-        fall = float(self.cfg["safety.fall_angle"])
+        if legs_down and (vx or vy):
+            return CommandResult(False, message="reset: a rolling start needs legs_down false")
+        fall = self.config.safety.fall_angle
         if math.acos(max(-1.0, min(1.0, math.cos(roll) * math.cos(pitch)))) >= fall:
             return CommandResult(False, message=f"reset: lean beyond the fall angle {fall:.3f} rad")
         lengths = np.zeros(3)
@@ -239,7 +216,13 @@ class Simulator:
         X[self.plant.sl_s] = lengths
         # ball angles that put the ball centre at the drive frame's origin (c is r theta
         # plus a lean term, linear in theta with slope r)
-        X[self.plant.i_theta] -= self.model.position(X[:n]) / float(self.params["r"])
+        r = float(self.params["r"])
+        X[self.plant.i_theta] -= self.model.position(X[:n]) / r
+        # the ball rolls at v (drive-unit frame) under a body that does not rotate:
+        # x' = r (theta_x' + phi_y'), y' = r (theta_y' - phi_x') with phi' = 0
+        c, s = math.cos(yaw), math.sin(yaw)
+        X[n + self.plant.i_theta[0]] = (c * vx + s * vy) / r
+        X[n + self.plant.i_theta[1]] = (-s * vx + c * vy) / r
         self.X = X
         self.x0, self.y0, self.yaw0 = float(x), float(y), float(yaw)
         self.qdd = np.zeros(n)
@@ -301,7 +284,20 @@ class Simulator:
 
     @property
     def hoof_contact(self) -> np.ndarray:
-        return self.heights <= self._switch_travel
+        return self.heights <= self.config.legs.switch_travel
+
+    def ball_motion(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Ball centre position (m), velocity (m/s) and acceleration (m/s^2, the mean
+        over the last physics step) in the map frame, from the model's position map
+        x = r (theta_x + phi_y), y = r (theta_y - phi_x) (no sensor involved)."""
+        pl, r = self.plant, float(self.params["r"])
+        q, qd, qdd = self.q, self.qd, self.qdd
+        ix, iy, px, py = pl.i_theta[0], pl.i_theta[1], pl.i_phi_x, pl.i_phi_y
+        R = rot_z(self.yaw0)[:2, :2]
+        p = R @ [r * (q[ix] + q[py]), r * (q[iy] - q[px])] + [self.x0, self.y0]
+        v = R @ [r * (qd[ix] + qd[py]), r * (qd[iy] - qd[px])]
+        a = R @ [r * (qdd[ix] + qdd[py]), r * (qdd[iy] - qdd[px])]
+        return p, v, a
 
     def lean_angle(self) -> float:
         """Angle (rad) between the body axis and the vertical."""
@@ -321,8 +317,9 @@ class Simulator:
 
     def _saturate(self, values, limit: float, what: str) -> tuple[np.ndarray, bool]:
         arr = np.asarray(values, float)
-        clipped = np.clip(arr, -limit, limit)
-        saturated = bool(np.any(clipped != arr))
+        peak = float(np.max(np.abs(arr)))         # (np.clip costs more than the check)
+        saturated = peak > limit
+        clipped = np.minimum(np.maximum(arr, -limit), limit) if saturated else arr.copy()
         if saturated:
             self._event("warn", f"{what} saturated at +-{limit:g}: {arr.tolist()}")
         return clipped, saturated
@@ -341,7 +338,7 @@ class Simulator:
             return self._refuse(f"ball_motor_cmd refused: expected 4 currents, got {arr.size}")
         if not np.all(np.isfinite(arr)):
             return self._refuse(f"ball_motor_cmd refused: non-finite currents {arr.tolist()}")
-        self.currents, sat = self._saturate(arr, float(self.cfg["drive.max_current"]),
+        self.currents, sat = self._saturate(arr, self.config.drive.max_current,
                                             "ball_motor_cmd currents")
         self.last_ball_cmd_tick = self.tick
         if self.watchdog and not self.fallen:
@@ -350,10 +347,17 @@ class Simulator:
         return CommandResult(True, sat)
 
     def set_yaw_torque(self, torque: float) -> CommandResult:
-        if not _finite([torque]) or np.size(torque) != 1:
+        try:
+            value = float(torque)
+        except (TypeError, ValueError):
+            return self._refuse(f"yaw_cmd refused: not a number: {torque!r}")
+        if not math.isfinite(value):
             return self._refuse(f"yaw_cmd refused: non-finite torque {torque!r}")
-        value, sat = self._saturate([float(torque)], float(self.cfg["yaw.max_torque"]), "yaw_cmd torque")
-        self.tau_yaw = float(value[0])
+        limit = self.config.yaw.max_torque
+        sat = abs(value) > limit
+        if sat:
+            self._event("warn", f"yaw_cmd torque saturated at +-{limit:g}: {value!r}")
+        self.tau_yaw = max(-limit, min(limit, value))
         return CommandResult(True, sat)
 
     def set_leg_velocities(self, velocities: Sequence[float]) -> CommandResult:
@@ -363,7 +367,7 @@ class Simulator:
             return self._refuse(f"leg_cmd refused: not numbers: {velocities!r}")
         if arr.size != 3 or not np.all(np.isfinite(arr)):
             return self._refuse(f"leg_cmd refused: expected 3 finite speeds, got {arr.tolist()}")
-        self.v_leg, sat = self._saturate(arr, float(self.cfg["legs.max_speed"]), "leg_cmd speeds")
+        self.v_leg, sat = self._saturate(arr, self.config.legs.max_speed, "leg_cmd speeds")
         return CommandResult(True, sat)
 
     def set_arm_torques(self, names: Sequence[str], efforts: Sequence[float]) -> CommandResult:
@@ -381,7 +385,7 @@ class Simulator:
             return self._refuse(f"arm_cmd refused: unknown or repeated joints {names}")
         if not np.all(np.isfinite(arr)):
             return self._refuse(f"arm_cmd refused: non-finite efforts {arr.tolist()}")
-        arr, sat = self._saturate(arr, float(self.cfg["arms.max_torque"]), "arm_cmd efforts")
+        arr, sat = self._saturate(arr, self.config.arms.max_torque, "arm_cmd efforts")
         torque = self.arm_torque.copy()
         for nm, value in zip(names, arr):
             torque[ARM_JOINTS.index(nm)] = value
@@ -397,15 +401,16 @@ class Simulator:
         """
         if not _finite([force_x, force_y, duration, height]):
             return CommandResult(False, message="apply_disturbance: values must be finite")
-        fmax = float(self.cfg["disturbance.max_force"])
+        limits = self.config.disturbance
+        fmax = limits.max_force
         if math.hypot(force_x, force_y) > fmax:
             return CommandResult(False, message=f"apply_disturbance: |F| above {fmax:g} N")
-        if not 0.0 < duration <= float(self.cfg["disturbance.max_duration"]):
+        if not 0.0 < duration <= limits.max_duration:
             return CommandResult(False, message=f"apply_disturbance: duration must be in "
-                                                f"(0, {self.cfg['disturbance.max_duration']}] s")
-        if not 0.0 <= height <= float(self.cfg["disturbance.max_height"]):
+                                                f"(0, {limits.max_duration:g}] s")
+        if not 0.0 <= height <= limits.max_height:
             return CommandResult(False, message=f"apply_disturbance: height must be in "
-                                                f"[0, {self.cfg['disturbance.max_height']}] m")
+                                                f"[0, {limits.max_height:g}] m")
         if self.fallen:
             return CommandResult(False, message="apply_disturbance: the robot has fallen (reset it)")
         ticks = max(1, int(round(duration * self.physics_rate)))
@@ -455,7 +460,7 @@ class Simulator:
         if self.watchdog:
             currents = self._zero4
             tau_yaw, arm = 0.0, self._zero4
-            v_leg = np.where(self.hoof_contact, 0.0, self._deploy_speed)
+            v_leg = np.where(self.hoof_contact, 0.0, self.config.legs.deploy_speed)
         else:
             currents, tau_yaw, arm, v_leg = self.currents, self.tau_yaw, self.arm_torque, self.v_leg
         self.applied = dict(currents=currents, tau_yaw=tau_yaw, v_leg=v_leg, arm_torque=arm)
@@ -486,7 +491,7 @@ class Simulator:
             self.psidd = 0.0
             self.push_ticks_left = 0
             self.events.append(("error", f"fallen: body lean {math.degrees(self.lean_angle()):.1f} "
-                                         f"deg beyond {math.degrees(float(self.cfg['safety.fall_angle'])):.1f} "
+                                         f"deg beyond {math.degrees(self.config.safety.fall_angle):.1f} "
                                          f"deg at t = {self.time:.3f} s; motors off"))
 
     def _drive_generalized_forces(self, currents) -> tuple[np.ndarray, np.ndarray]:
@@ -504,7 +509,7 @@ class Simulator:
         Jfull = drive.drive_jacobian_full(q[pl.i_phi_x], q[pl.i_phi_y])      # (2, 4)
         Q4 = Jfull.T @ np.array([tx, ty])          # on [theta_x, theta_y, phi_x, phi_y]
         u[self.theta_u_idx] = Q4[:2]
-        if self._body_reaction:
+        if self.config.drive.body_reaction:
             qb[pl.i_phi_x] = Q4[2]
             qb[pl.i_phi_y] = Q4[3]
         return u, qb
@@ -525,20 +530,24 @@ class Simulator:
         if not np.all(np.isfinite(self.X)):
             raise FloatingPointError(f"simulation diverged at t = {self.time:.3f} s")
 
-    def step(self, ticks: int = 1) -> None:
-        """Advance ``ticks`` physics steps (no sensor update)."""
-        for _ in range(int(ticks)):
-            self._physics_tick()
+    def step_physics(self) -> None:
+        """One physics step with the held commands (no sensor update): for callers that
+        observe the motion between control ticks; ``measure()`` ends the period."""
+        self._physics_tick()
         self._check_finite()
+
+    def measure(self) -> Measurement:
+        """The sensors at the current control tick (after the physics steps of a period)."""
+        self._check_liftoff()
+        self.measurement = self._measure()
+        return self.measurement
 
     def step_control(self) -> Measurement:
         """Advance one control period and return the sensors of the new control tick."""
         for _ in range(self.substeps):
             self._physics_tick()
         self._check_finite()
-        self._check_liftoff()
-        self.measurement = self._measure()
-        return self.measurement
+        return self.measure()
 
     # -- sensors ------------------------------------------------------------------------
     def kinematics(self) -> dict:
@@ -555,20 +564,23 @@ class Simulator:
         Rz0 = rot_z(self.yaw0)
         R_wb = Rz0 @ kin["R_db"]
         imu = self.imu.measure(R_wb, kin["omega_body"], kin["specific_force"])
-        enc = self.cfg
         q, qd = self.q, self.qd
         positions = [q[pl.i_theta[0]], q[pl.i_theta[1]], self.psi, *self.leg_positions]
-        resolutions = [enc["encoders.ball_resolution"]] * 2 + [enc["encoders.yaw_resolution"]] \
-            + [enc["encoders.leg_resolution"]] * 3
         efforts = [*drive.currents_to_ball_torques(self.applied["currents"], self.params),
                    self.applied["tau_yaw"], *self.N]
         if self.has_arms:
             positions += [q[i] for i in self.arm_q_idx]
-            resolutions += [enc["encoders.arm_resolution"]] * 4
             efforts += list(self.applied["arm_torque"])
-        pos = quantize_each(np.array(positions, float), np.array(resolutions, float))
+        pos = quantize_each(np.array(positions, float), self._resolutions)
         period = self.substeps * self.dt
-        vel = np.zeros_like(pos) if self._prev_encoders is None else (pos - self._prev_encoders) / period
+        if self._prev_encoders is None:
+            # just reset: the encoders read as if the motion had been going on
+            rates = [qd[pl.i_theta[0]], qd[pl.i_theta[1]], float(self.X[pl.i_psid]), 0.0, 0.0, 0.0]
+            if self.has_arms:
+                rates += [qd[i] for i in self.arm_q_idx]
+            self._prev_encoders = quantize_each(np.array(positions, float)
+                                                - period * np.array(rates), self._resolutions)
+        vel = (pos - self._prev_encoders) / period
         self._prev_encoders = pos
         k = self.control_tick
         scan = None

@@ -1,6 +1,7 @@
-# hw_sim: simulated CMU ballbot hardware (thesis 3.2). Robot hardware numbers that are
-# not model parameters live here; the model's numbers (masses, inertias, r, l, friction,
-# K_t, I'zz) come only from ballbot_dynamics.load_params. Numbers marked "assumed" are
+# hw_sim: simulated CMU ballbot hardware (thesis 3.2): drives, contacts, sensors' errors
+# and the simulation's own settings. The model's numbers (masses, inertias, r, l,
+# friction, K_t) come only from ballbot_dynamics.load_params and the robot's geometry
+# (legs, sensor mounts) from ballbot_dynamics.load_robot. Numbers marked "assumed" are
 # not given in the thesis. Angles in rad, lengths in m, times in s (simulated time
 # unless said "wall").
 hw_sim:
@@ -9,17 +10,14 @@ hw_sim:
     map: lab                     # map name (ballbot_hw_sim/maps/<name>.yaml) or YAML path, for the laser
     seed: 0                      # noise seed; same seed + lockstep = same result
     physics_rate: 1000           # Hz, fixed-step RK4 rate
-    control_rate: 200            # Hz, sensor publication and command period
+    control_rate: 200.0          # Hz, sensor publication and command period (a whole number dividing physics_rate)
     clock_rate: 100.0            # Hz (simulated), clock publication; 0 = every control period. Our nodes
                                  # time-stamp by message, so the clock only drives timers and diagnostics
     real_time_factor: 1.0        # real-time mode: simulated seconds per wall second
-    lockstep: false              # advance a control period only when its commands arrived
-    lockstep_topics: [ball_motor_cmd, yaw_cmd, leg_cmd, arm_cmd]
-    lockstep_lag_topics: [yaw_cmd, leg_cmd]  # applied one period late in lockstep: off the balance loop's critical path
-    lockstep_timeout: 2.0        # wall s to wait for a tick's commands, then go on (a compile or a busy CPU can stall a controller for a while)
-    lockstep_start_timeout: 5.0  # wall s to wait at tick 0 for publishers of all lockstep topics
-    lockstep_start_with_observer: false  # lockstep: also wait at tick 0 (within lockstep_start_timeout) for a subscriber of ground_truth/state, so an evaluation records from the first tick
-    lockstep_pace: 0.0           # lockstep: 0 = as fast as the graph answers; x > 0 = at most x times real time
+    lockstep: false              # advance tick k once the ball command answering tick k arrived
+    lockstep_timeout: 2.0        # wall s to wait for that command, then go on with the last one (reported)
+    lockstep_start_timeout: 5.0  # wall s to wait at tick 0 for a ball_motor_cmd publisher and the start subscribers
+    lockstep_start_subscribers: [joint_states]  # topics that need a subscriber before tick 0 (add ground_truth/state to evaluate from the first tick)
     friction: true               # ball friction D_c, D_v of the model (eq. 3.6)
     coulomb_smoothing: 0.01      # rad/s, tanh width of the Coulomb sign (numerical, 0 = exact sign)
     diagnostics_period: 1.0      # s between periodic diagnostics (events are published at once)
@@ -38,12 +36,7 @@ hw_sim:
       viscous: 0.2               # N m s/rad, bearing friction (assumed)
       coulomb: 0.1               # N m (assumed)
       smoothing: 0.01            # rad/s, tanh width of the yaw Coulomb term
-    legs:
-      azimuths: [0.0, 2.0943951023931953, -2.0943951023931953]  # rad, leg 1 front, 120 deg apart
-      attach_radius: 0.18        # m, screw top from the body axis (body diameter 0.368 m)
-      attach_height: 0.2         # m, above the ball centre along the body axis (assumed)
-      splay: 0.2617993877991494  # rad (15 deg), screw axis outwards from the body axis (assumed)
-      max_length: 0.4            # m, screw travel
+    legs:                        # the leg geometry is the robot's (ballbot_dynamics robot.yaml)
       max_speed: 0.1             # m/s, screw speed limit (assumed)
       stall_force: 200.0         # N, hoof spring force at which an extending screw motor stalls (assumed;
                                  # three stalled legs then carry about the robot's weight)
@@ -68,8 +61,7 @@ hw_sim:
       max_force: 1000.0          # N, largest accepted push
       max_duration: 10.0         # s
       max_height: 1.5            # m above the ball centre (body about 1.5 m tall)
-    imu:
-      height: 0.5                # m above the ball centre on the body axis
+    imu:                         # mounted where the robot description says (robot.yaml)
       orientation_noise: 0.0002  # rad, std of the filtered roll/pitch/yaw
       orientation_bias: [0.0, 0.0, 0.0]   # rad, roll, pitch, yaw
       gyro_noise: 0.001          # rad/s, std
@@ -89,5 +81,3 @@ hw_sim:
       range_min: 0.02            # m
       range_max: 5.6             # m (URG-04LX class)
       noise: 0.01                # m, std of range noise
-      height: 0.7                # m above the floor
-      forward: 0.2               # m, ahead of the body axis

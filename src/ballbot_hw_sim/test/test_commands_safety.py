@@ -4,11 +4,12 @@ import math
 import numpy as np
 import pytest
 
-from ballbot_hw_sim.simulator import Simulator, default_config
+from ballbot_hw_sim.simulator import Simulator
+from ballbot_hw_sim.sim_config import sim_config
 
 
 def make(**overrides):
-    return Simulator(default_config(overrides))
+    return Simulator(sim_config(overrides))
 
 
 @pytest.mark.parametrize("bad", [[math.nan, 0, 0, 0], [0, math.inf, 0, 0], [1, 2, 3],
@@ -48,7 +49,7 @@ def test_arm_commands_and_limits():
         m = sim.step_control()
     arms = sim.ground_truth()["arms"]
     assert arms[0] > 1.5                                     # swung forward ...
-    assert arms[0] < float(sim.cfg["arms.upper"][0]) + 0.1   # ... but held by its limit
+    assert arms[0] < sim.config.arms.upper[0] + 0.1   # ... but held by its limit
     assert m.joint_names[-4:] == ["arm_left_1", "arm_left_2", "arm_right_1", "arm_right_2"]
 
 
@@ -124,7 +125,7 @@ def test_sensors_imu_and_encoders():
     acc = m.imu.linear_acceleration
     assert np.linalg.norm(acc) == pytest.approx(9.81, rel=1e-2)
     assert acc[0] == pytest.approx(-9.81 * math.sin(pitch), abs=0.01)   # body x leans down
-    res = float(sim.cfg["encoders.ball_resolution"])
+    res = sim.config.encoders.ball_resolution
     assert np.allclose(np.round(m.joint_position[:2] / res) * res, m.joint_position[:2])
     assert m.joint_names == ["ball_x", "ball_y", "yaw", "leg_1", "leg_2", "leg_3"]
     assert m.scan is None or len(m.scan) == 501

@@ -67,9 +67,12 @@ class TrivialController:
 
 
 def make_sim(ros, **params):
-    base = {"lockstep": True, "lockstep_topics": ["ball_motor_cmd"], "lockstep_timeout": 5.0,
+    from ballbot_dynamics.config import node_defaults
+    base = {"lockstep": True, "lockstep_timeout": 5.0,
             "lockstep_start_timeout": 10.0, "initial.legs_down": True, "seed": 7}
     base.update(params)
+    undeclared = set(base) - set(node_defaults("ballbot_hw_sim", "hw_sim"))
+    assert not undeclared, f"hw_sim declares no {undeclared} (an override would be ignored)"
     node = HwSimNode(context=ros.context,
                      parameter_overrides=[Parameter(k, value=v) for k, v in base.items()])
     return ros.add(node)
@@ -119,7 +122,7 @@ def test_lockstep_clock_joints_services_diagnostics(ros):
     js = joints.last
     assert list(js.name) == ["ball_x", "ball_y", "yaw", "leg_1", "leg_2", "leg_3"]
     assert ns(js.header.stamp) % 5_000_000 == 0
-    assert odom.last.header.frame_id == "map" and odom.last.child_frame_id == "base_link"
+    assert odom.last.header.frame_id == "map" and odom.last.child_frame_id == "base_footprint"
     ros.wait_for(lambda: scans.last is not None, 5.0, "a scan")
     assert len(scans.last.ranges) == 501 and scans.last.header.frame_id == "laser"
 
@@ -211,17 +214,3 @@ def test_watchdog_in_real_time_mode(ros):
                  5.0, "watchdog diagnostics")
 
 
-def test_paced_lockstep_never_outruns_the_wall_clock(ros):
-    """lockstep_pace: 0.5 keeps the answered lockstep at or below half real time."""
-    probe = ros.node("probe_pace")
-    clock = Recorder(probe, Clock, "clock")
-    TrivialController(ros)
-    make_sim(ros, lockstep_pace=0.5)
-    ros.wait_for(lambda: clock.last is not None and ns(clock.last.clock) > 0, 20.0,
-                 "lockstep to start")
-    t0_sim, t0_wall = ns(clock.last.clock) * 1e-9, time.monotonic()
-    time.sleep(1.5)
-    advanced = ns(clock.last.clock) * 1e-9 - t0_sim
-    wall = time.monotonic() - t0_wall
-    assert advanced <= 0.5 * wall + 0.05        # never faster than the pace (one period slack)
-    assert advanced > 0.0                        # but it does advance

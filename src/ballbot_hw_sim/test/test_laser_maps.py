@@ -5,8 +5,16 @@ import numpy as np
 import pytest
 
 from ballbot_hw_sim import maps
-from ballbot_hw_sim.laser import Laser, LaserConfig, cast_rays, grid_segments
+import dataclasses
+
+from ballbot_hw_sim.laser import Laser, cast_rays, grid_segments
+from ballbot_hw_sim.sim_config import sim_config
 from ballbot_hw_sim.obstacles import BOX, CIRCLE, Obstacle, ObstacleSet
+
+
+def _laser(**changes):
+    """hw_sim's laser with ``changes``."""
+    return dataclasses.replace(sim_config().laser, **changes)
 
 
 def wall_map(tmp_path, wall_x=3.0, res=0.05):
@@ -20,7 +28,7 @@ def wall_map(tmp_path, wall_x=3.0, res=0.05):
 
 def test_ranges_equal_analytic_distance_to_wall(tmp_path):
     grid = wall_map(tmp_path)
-    laser = Laser(LaserConfig(noise=0.0), grid)
+    laser = Laser(_laser(noise=0.0), grid)
     ox, oy, heading = 0.3, -0.4, 0.25
     ranges = laser.scan(ox, oy, heading)
     angles = heading + laser.config.angles
@@ -38,7 +46,7 @@ def test_ranges_equal_analytic_distance_to_wall(tmp_path):
 def test_ranges_equal_analytic_distance_to_circle_and_box():
     obstacles = ObstacleSet()
     obstacles.replace([Obstacle("c", CIRCLE, 2.0, 0.5, radius=0.4, vx=0.5, t0=0.0)])
-    laser = Laser(LaserConfig(noise=0.0), None)
+    laser = Laser(_laser(noise=0.0), None)
     t = 2.0                                                  # centre moved to (3.0, 0.5)
     ranges = laser.scan(0.0, 0.0, 0.0, obstacles.circles(t), obstacles.boxes(t))
     angles = laser.config.angles
@@ -61,7 +69,7 @@ def test_ranges_equal_analytic_distance_to_circle_and_box():
 
 
 def test_range_limits_and_seeded_noise():
-    cfg = LaserConfig(noise=0.01, range_max=2.0)
+    cfg = _laser(noise=0.01, range_max=2.0)
     seg = np.array([[1.0, -10.0, 1.0, 10.0]])
     a = Laser(cfg, None, seed=3)
     a.static_segments = seg
@@ -83,7 +91,7 @@ def test_grid_segments_lab_map():
     segs = grid_segments(grid)
     # walls of the 3.5 m free area and two boxes: few merged segments
     assert 8 <= len(segs) <= 16
-    laser = Laser(LaserConfig(noise=0.0), grid)
+    laser = Laser(_laser(noise=0.0), grid)
     r = laser.scan(0.5, 0.5, 0.0)
     mid = laser.config.count // 2
     assert r[mid] == pytest.approx(3.0, abs=1e-9)           # east wall at x = 3.5

@@ -7,12 +7,13 @@ import pytest
 from scipy.linalg import expm
 
 from ballbot_dynamics.kinematics import body_rotation
-from ballbot_hw_sim import legs
-from ballbot_hw_sim.simulator import Simulator, default_config
+from ballbot_dynamics import legs
+from ballbot_hw_sim.simulator import Simulator
+from ballbot_hw_sim.sim_config import sim_config
 
 
 def make(**overrides):
-    return Simulator(default_config(overrides))
+    return Simulator(sim_config(overrides))
 
 
 def run(sim, seconds, currents=(0.0, 0.0, 0.0, 0.0), until=None):
@@ -213,7 +214,7 @@ def test_legs_retract_stall_at_body_and_lift_robot_off():
             break
     assert np.allclose(sim.leg_positions, 0.0)
     assert not sim.hoof_contact.any()
-    assert np.allclose(sim.v_leg, -float(sim.cfg["legs.max_speed"]))
+    assert np.allclose(sim.v_leg, -sim.config.legs.max_speed)
 
 
 def test_legs_adjust_with_k_leg_sets_the_tilt():
@@ -243,7 +244,7 @@ def test_extending_leg_stalls_at_stall_force():
     alone clamps the body between the legs and the ball (which the model keeps on
     the floor), so the excess over the robot's weight is reported."""
     sim = make(**{"initial.legs_down": True})
-    stall = float(sim.cfg["legs.stall_force"])
+    stall = sim.config.legs.stall_force
     s0 = sim.leg_positions[0]
     history = []
     for _ in range(int(2.0 * sim.control_rate)):

@@ -1,133 +1,105 @@
-"""Shared helpers of the ballbot_control nodes (rclpy)."""
+"""What the ballbot_control nodes share (rclpy): diagnostics, state conversions."""
 from __future__ import annotations
 
 import math
 import time
 
-from builtin_interfaces.msg import Time
+from ballbot_msgs.msg import BallbotState
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.clock import Clock, ClockType
-from rclpy.qos import (DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy)
 
-from ballbot_common import intra_process
-from ballbot_common.node_params import declare_from_config
-from ballbot_common.discovery import publisher_count_cache  # noqa: F401
+from ballbot_common.node import BallbotNode
 from ballbot_common.node_main import run  # noqa: F401  (the nodes' main())
-from ballbot_common.publication_counter import count_publications  # noqa: F401
+from ballbot_common.stamps import stamp_ns, to_stamp
+from ballbot_dynamics.config import in_range, non_negative, positive  # noqa: F401
 
+from ..estimator import EstimatedState
 from ..loopstats import LoopStats
 
 PACKAGE = "ballbot_control"
 
-#: control-loop topics: reliable, a few messages deep (lockstep must not lose one)
-CONTROL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
-                         reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.VOLATILE)
-#: latched state topics (mode, hw_sim/status)
-LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                         reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
-
-BALANCING_MODES = ("standing_up", "balance", "station_keep", "velocity", "navigate",
-                   "sitting_down")
+#: the control rate every controller declares (Hz, read-only)
+CONTROL_RATE = in_range(10.0, 2000.0)
+STATE_FIELDS = ("x", "y", "vx", "vy", "roll", "pitch", "roll_rate", "pitch_rate", "yaw",
+                "yaw_rate", "theta_x", "theta_y", "theta_x_rate", "theta_y_rate")
 
 
-def node_options(kwargs: dict) -> dict:
-    """Node options of the control nodes. BALLBOT_PARAM_SERVICES=0 drops the parameter
-    services (a smaller wait set per executor spin: faster lockstep, but no ros2 param)."""
-    import os
-    out = dict(kwargs)
-    if os.environ.get("BALLBOT_PARAM_SERVICES", "1") == "0":
-        out.setdefault("start_parameter_services", False)
-    return out
+def steady_clock() -> Clock:
+    """The wall clock for a node's own timers (independent of use_sim_time)."""
+    return Clock(clock_type=ClockType.STEADY_TIME)
 
 
-def stamp_ns(stamp) -> int:
-    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+def state_from_msg(st: BallbotState) -> EstimatedState:
+    """The part's view of a ballbot_state message (odom frame)."""
+    s = EstimatedState(stamp_ns=stamp_ns(st.header.stamp))
+    for name in STATE_FIELDS:
+        setattr(s, name, float(getattr(st, name)))
+    s.leg_position = [float(v) for v in st.leg_position]
+    s.hoof_contact = [bool(v) for v in st.hoof_contact]
+    s.arm_position = [float(v) for v in st.arm_position]
+    s.arm_velocity = [float(v) for v in st.arm_velocity]
+    s.mode = st.mode
+    s.odom_reset_ns = stamp_ns(st.odom_reset_stamp)
+    return s
 
 
-def ns_to_stamp(ns: int) -> Time:
-    return Time(sec=int(ns // 1_000_000_000), nanosec=int(ns % 1_000_000_000))
+def state_to_msg(s: EstimatedState) -> BallbotState:
+    m = BallbotState()
+    m.header.stamp = to_stamp(s.stamp_ns)
+    m.header.frame_id = "odom"
+    for name in STATE_FIELDS:
+        setattr(m, name, float(getattr(s, name)))
+    m.leg_position = [float(v) for v in s.leg_position]
+    m.hoof_contact = [bool(v) for v in s.hoof_contact]
+    m.arm_position = [float(v) for v in s.arm_position]
+    m.arm_velocity = [float(v) for v in s.arm_velocity]
+    m.mode = s.mode
+    m.odom_reset_stamp = to_stamp(s.odom_reset_ns)
+    return m
 
 
-def declare(node, descriptions: dict, validators: dict | None = None) -> dict:
-    return declare_from_config(node, PACKAGE, descriptions, validators)
+class ControllerNode(BallbotNode):
+    """A controller node: its part's faults and loop statistics on ``diagnostics``
+    every ``diagnostics_period`` wall seconds (a steady timer: reported even when no
+    input arrives), and the part's events as log lines."""
 
-
-def positive(v):
-    return True if v > 0 else "must be > 0"
-
-
-def non_negative(v):
-    return True if v >= 0 else "must be >= 0"
-
-
-def steady_timer(node, period: float, callback):
-    """A wall-clock (steady) timer, independent of use_sim_time."""
-    return node.create_timer(period, callback, clock=Clock(clock_type=ClockType.STEADY_TIME))
-
-
-class Diagnostics:
-    """Publishes one DiagnosticStatus per node on ``diagnostics`` every ``period`` wall s.
-
-    While the node steps, it publishes after a step (``LoopStats.after_tick``), once
-    ``period`` has passed, and in a composed process only after that control period's
-    in-process deliveries (``intra_process.LocalBus.after_deliveries``): in the slack
-    after the chain estimator -> balance controller -> hw_sim, not inside it. (At a
-    timer's arbitrary moment it made 500 Hz periods late.) A wall timer publishes when
-    the node does not step (no input: the fault must still be reported)."""
-
-    def __init__(self, node, stats: LoopStats, period: float = 1.0, extra=None):
-        self.node = node
-        self.stats = stats
-        self.extra = extra                 # callable -> dict of extra key/values
-        self.period = float(period)
-        self.last = time.monotonic()
-        self.scheduled = False
-        self.pub = node.create_publisher(DiagnosticArray, "diagnostics", 10)
-        self.timer = steady_timer(node, period, self._when_due)
-        stats.after_tick = self._after_tick
+    def __init__(self, name: str, descriptions: dict, validators: dict, dynamic=None, **kwargs):
+        super().__init__(name, **kwargs)
+        self.p = self.declare_config(PACKAGE, descriptions, validators, dynamic)
+        self.period = 1.0 / self.p["control_rate"]
+        self.stats = LoopStats(self.period)
         self.warnings: dict[str, str] = {}
+        self.part = None                       # set by the node: its faults are reported
+        self._diag = self.create_publisher(DiagnosticArray, "diagnostics", 10)
+        self.create_timer(self.p["diagnostics_period"], self._publish_diagnostics,
+                          clock=steady_clock())
 
-    def _when_due(self) -> None:
-        if time.monotonic() - self.last >= self.period:
-            self.publish()
+    def extra_diagnostics(self) -> dict:
+        return {}
 
-    def _after_tick(self) -> None:
-        if self.scheduled or time.monotonic() - self.last < self.period:
-            return
-        bus = intra_process.bus_of(self.node.context)
-        if bus is None:
-            self.publish()
-        else:
-            self.scheduled = True
-            bus.after_deliveries(self.publish)
+    def log_events(self, events) -> None:
+        for e in events:
+            self.get_logger().info(e)
 
-    def publish(self) -> None:
-        self.last = time.monotonic()
-        self.scheduled = False
-        s = self.stats.summary()
-        extra = self.extra() if self.extra else {}
-        status = DiagnosticStatus()
-        status.name = self.node.get_fully_qualified_name().lstrip("/")
-        status.hardware_id = "ballbot"
-        if self.stats.faults:
+    def _publish_diagnostics(self) -> None:
+        faults = {**self.stats.faults, **(self.part.faults if self.part is not None else {})}
+        status = DiagnosticStatus(name=self.get_fully_qualified_name().lstrip("/"),
+                                  hardware_id="ballbot")
+        if faults:
             status.level = DiagnosticStatus.ERROR
-            status.message = "; ".join(f"{k}: {v}" for k, v in sorted(self.stats.faults.items()))
+            status.message = "; ".join(f"{k}: {v}" for k, v in sorted(faults.items()))
         elif self.warnings:
             status.level = DiagnosticStatus.WARN
             status.message = "; ".join(f"{k}: {v}" for k, v in sorted(self.warnings.items()))
         else:
-            status.level = DiagnosticStatus.OK
-            status.message = "ok"
-        values = {**s, **extra}
-        for k, v in values.items():
-            if isinstance(v, float):
-                text = "nan" if math.isnan(v) else f"{v:.6g}"
-            else:
-                text = str(v)
+            status.level, status.message = DiagnosticStatus.OK, "ok"
+        for k, v in {**self.stats.summary(), **self.extra_diagnostics()}.items():
+            text = ("nan" if math.isnan(v) else f"{v:.6g}") if isinstance(v, float) else str(v)
             status.values.append(KeyValue(key=str(k), value=text))
         msg = DiagnosticArray()
-        msg.header.stamp = self.node.get_clock().now().to_msg()
+        msg.header.stamp = self.get_clock().now().to_msg()
         msg.status.append(status)
-        self.pub.publish(msg)
+        self._diag.publish(msg)
+
+    def tick_done(self, k: int, started: float) -> None:
+        self.stats.tick(k, time.perf_counter() - started)

@@ -1,36 +1,23 @@
-"""leg_controller: legs, the rest/balance transitions (Fig. 3.20) and the ``set_mode`` service.
+"""leg_controller: legs, the rest/balance transitions (Fig. 3.20) and ``set_mode``.
 
-Computes on ``ballbot_state`` of tick k: publishes ``mode`` (transient-local, on change)
-and then ``leg_cmd`` stamped k (every tick); a repeated ``ballbot_state`` of the last
-tick re-publishes that ``leg_cmd`` without stepping the transitions. ``set_mode`` requests are checked against
-the current state and refused with the reason when unsafe (see legs.py). The leg
-geometry (K_leg, c_leg of the legs-adjust relation) is the robot's, read from
-ballbot_hw_sim's hardware description (``legs.*`` of its hw_sim.yaml) through
-ballbot_hw_sim.legs.
+Computes on ``ballbot_state`` k through ``parts.LegPart``: publishes ``mode``
+(transient-local, on change) and then ``leg_cmd`` stamped k (every tick). ``set_mode``
+requests are checked against the current state and refused with the reason when
+unsafe; a watchdog trip latches the mode ``watchdog`` (see legs.py). The legs-adjust
+map comes from the robot description (ballbot_dynamics).
 """
 from __future__ import annotations
 
-import math
 import time
 
 from ballbot_msgs.msg import BallbotState, LegCommand
 from ballbot_msgs.srv import SetMode
-from rclpy.node import Node
 from std_msgs.msg import String
 
-from ballbot_dynamics import load_params
+from ballbot_common import qos
 
-from ..legs import LegController, LegInputs, LegParams
-from ..loopstats import LoopStats
-from ..sync import OutputCache
-from .common import (count_publications, node_options, CONTROL_QOS, LATCHED_QOS, Diagnostics, declare, non_negative, positive,
-                     run, stamp_ns)
-
-FIELDS = ("max_speed", "up_speed", "down_speed", "down_overtravel", "down_kp", "vel_kp",
-          "vel_ki", "stall_speed", "stall_time", "retracted_tolerance", "adjust_enabled",
-          "adjust_kp", "adjust_ki", "adjust_kd", "adjust_tolerance", "adjust_settle_time",
-          "adjust_timeout", "adjust_contact_speed", "max_stand_tilt", "max_rest_speed",
-          "max_rest_tilt", "sit_timeout", "initial_mode")
+from ..parts import LegPart
+from .common import CONTROL_RATE, ControllerNode, non_negative, positive, run, state_from_msg
 
 DESCRIPTIONS = {
     "control_rate": "Hz, control rate",
@@ -57,103 +44,73 @@ DESCRIPTIONS = {
     "max_rest_speed": "m/s, rest is refused above this ball speed",
     "max_rest_tilt": "rad, rest is refused above this body lean",
     "sit_timeout": "s, legs down without all hoof contacts is reported as a fault after this",
+    "watchdog_recovery_time": "s of hw_sim status ok with every hoof down before a latched watchdog ends (at rest)",
     "initial_mode": "auto (rest if a hoof touches at start, else balance) | rest | balance",
     "diagnostics_period": "wall s between diagnostics messages",
 }
+VALIDATORS = {
+    "control_rate": CONTROL_RATE,
+    **{k: positive for k in ("max_speed", "up_speed", "down_speed", "down_kp", "stall_speed",
+                             "adjust_tolerance", "adjust_timeout", "max_stand_tilt",
+                             "max_rest_speed", "max_rest_tilt", "sit_timeout",
+                             "diagnostics_period")},
+    **{k: non_negative for k in ("down_overtravel", "vel_kp", "vel_ki", "stall_time",
+                                 "retracted_tolerance", "adjust_kp", "adjust_ki", "adjust_kd",
+                                 "adjust_settle_time", "adjust_contact_speed",
+                                 "watchdog_recovery_time")},
+    "initial_mode": lambda v: True if v in ("auto", "rest", "balance") else "must be auto, rest or balance"}
 
 
-def leg_geometry_linearization(model: str):
-    """(K_leg, c_leg, max_length) from ballbot_hw_sim's leg geometry and the ball radius."""
-    from ballbot_common.node_params import node_defaults
-    from ballbot_hw_sim.legs import LegGeometry, leg_linearization
-    hw = node_defaults("ballbot_hw_sim", "hw_sim")
-    geom = LegGeometry(tuple(hw["legs.azimuths"]), hw["legs.attach_radius"],
-                       hw["legs.attach_height"], hw["legs.splay"], hw["legs.max_length"],
-                       load_params(model)["r"])
-    K, c = leg_linearization(geom)
-    return K, c, geom.max_length
-
-
-class LegControllerNode(Node):
+class LegControllerNode(ControllerNode):
     def __init__(self, **kwargs):
-        super().__init__("leg_controller", **node_options(kwargs))
-        count_publications(self)  # before any publisher: counts every publish()
-        p = declare(self, DESCRIPTIONS, {
-            **{k: positive for k in ("control_rate", "max_speed", "up_speed", "down_speed",
-                                     "down_kp", "stall_speed", "adjust_tolerance",
-                                     "adjust_timeout", "max_stand_tilt", "max_rest_speed",
-                                     "max_rest_tilt", "sit_timeout", "diagnostics_period")},
-            **{k: non_negative for k in ("down_overtravel", "vel_kp", "vel_ki", "stall_time",
-                                         "retracted_tolerance", "adjust_kp", "adjust_ki",
-                                         "adjust_kd", "adjust_settle_time", "adjust_contact_speed")},
-            "initial_mode": lambda v: True if v in ("auto", "rest", "balance") else
-            "must be auto, rest or balance"})
-        self.p = p
-        self.period = 1.0 / p["control_rate"]
-        K, c, max_length = leg_geometry_linearization(p["model"])
-        lp = LegParams(K_leg=K, c_leg=c, max_length=max_length, **{f: p[f] for f in FIELDS})
-        self.ctrl = LegController(lp)
-        self.stats = LoopStats(self.period)
+        super().__init__("leg_controller", DESCRIPTIONS, VALIDATORS, **kwargs)
+        self.part = self.legs = LegPart.from_values(self.p)
         self.hw_status = "ok"
         self.published_mode: str | None = None
-        self.pub_mode = self.create_publisher(String, "mode", LATCHED_QOS)
-        self.pub = self.create_publisher(LegCommand, "leg_cmd", CONTROL_QOS)
-        self.cache = OutputCache()
-        self.create_subscription(BallbotState, "ballbot_state", self._on_state, CONTROL_QOS)
-        self.create_subscription(String, "hw_sim/status", self._on_status, LATCHED_QOS)
-        self.srv = self.create_service(SetMode, "set_mode", self._on_set_mode)
         self.last_request = ""
-        self.diag = Diagnostics(self, self.stats, p["diagnostics_period"], lambda: {
-            "mode": self.ctrl.mode, "phase": self.ctrl.phase, "target_mode": self.ctrl.target_mode,
-            "last_request": self.last_request, "fault": self.ctrl.fault or "none"})
+        self.pub_mode = self.create_publisher(String, "mode", qos.LATCHED)
+        self.pub = self.create_publisher(LegCommand, "leg_cmd", qos.CONTROL)
+        self.create_subscription(String, "hw_sim/status", self._on_status, qos.LATCHED)
+        self.create_subscription(BallbotState, "ballbot_state", self._on_state, qos.CONTROL)
+        self.create_service(SetMode, "set_mode", self._on_set_mode)
+
+    def extra_diagnostics(self) -> dict:
+        c = self.legs.core
+        return {"mode": c.mode, "phase": c.phase, "target_mode": c.target_mode,
+                "last_request": self.last_request, "fault": c.fault or "none"}
 
     def _on_status(self, msg):
         self.hw_status = msg.data
 
-    def _inputs(self, st: BallbotState) -> LegInputs:
-        c, s = math.cos(st.yaw), math.sin(st.yaw)
-        tilt = (c * st.roll + s * st.pitch, -s * st.roll + c * st.pitch)      # heading frame
-        rate = (c * st.roll_rate + s * st.pitch_rate, -s * st.roll_rate + c * st.pitch_rate)
-        status = self.hw_status if self.hw_status in ("fallen", "watchdog") else (
-            st.mode if st.mode in ("fallen", "watchdog") else "ok")
-        return LegInputs(stamp_ns(st.header.stamp) * 1e-9, tilt, rate, tuple(st.leg_position),
-                         tuple(bool(h) for h in st.hoof_contact), math.hypot(st.vx, st.vy), status)
-
     def _on_set_mode(self, request, response):
-        ok, message = self.ctrl.request(request.mode.strip())
-        response.success = bool(ok)
-        response.message = message
+        ok, message = self.legs.request(request.mode)
+        response.success, response.message = bool(ok), message
         self.last_request = f"{request.mode}: {'ok' if ok else 'refused'}: {message}"
         if ok:
             self.get_logger().info(f"set_mode {request.mode!r}: {message}")
         else:
             self.get_logger().warning(f"set_mode {request.mode!r} refused: {message}")
+        self.log_events(self.legs.core.events)
         self._publish_mode()
         return response
 
     def _publish_mode(self):
-        mode = self.ctrl.mode
+        mode = self.legs.mode
         if mode != self.published_mode:
             self.pub_mode.publish(String(data=mode))
             self.published_mode = mode
 
     def _on_state(self, st: BallbotState):
-        # the last tick again (hw_sim's tick-0 re-sends): the same answer, not a new step
-        if self.cache.replay(stamp_ns(st.header.stamp), self.pub.publish):
-            return
-        t0 = time.perf_counter()
-        inp = self._inputs(st)
-        speeds = self.ctrl.step(inp)
-        for e in self.ctrl.events:
-            self.get_logger().info(e)
-        self.stats.set_fault("legs", self.ctrl.fault or None)
+        started = time.perf_counter()
+        state = state_from_msg(st)
+        speeds = self.legs.step(state, self.hw_status)
+        self.log_events(self.legs.events)
         self._publish_mode()                    # before leg_cmd: the next tick sees the mode
         m = LegCommand()
         m.header.stamp = st.header.stamp
         m.velocity = [float(v) for v in speeds]
         self.pub.publish(m)
-        self.cache.store(stamp_ns(st.header.stamp), m)
-        self.stats.tick(stamp_ns(st.header.stamp), time.perf_counter() - t0)
+        self.tick_done(state.stamp_ns, started)
 
 
 def main(args=None):

@@ -1,26 +1,34 @@
-"""hw_sim: the simulated ballbot hardware as a ROS 2 node (thin layer over Simulator).
+"""hw_sim: the simulated ballbot hardware as a ROS 2 node (a thin layer over Simulator).
 
-Publishes (relative names): ``clock``; per control period ``imu/data`` (frame
-``imu_link``), ``joint_states``, ``hoof_contacts`` (with ``reset_stamp`` = the stamp of the first tick
-after the latest ``hw_sim/reset``, 0 before any; the state estimator re-anchors odom at
-that tick), ``ground_truth/odom`` (frame ``map``, child ``base_link``: the ball centre
-with the body heading) and ``ground_truth/state`` (ballbot_msgs/BallbotState, the true
-state, frame ``map``, for evaluation only);
-``scan`` at ``laser.rate`` (frame ``laser``); ``hw_sim/status`` (``ok`` | ``watchdog`` |
-``fallen``, transient-local) on change; ``diagnostics`` every ``diagnostics_period``
-simulated seconds and at once on errors. Subscribes ``ball_motor_cmd``, ``yaw_cmd``,
-``leg_cmd``, ``arm_cmd``. Services ``hw_sim/apply_disturbance``, ``hw_sim/reset``,
-``hw_sim/set_obstacles``.
+Publishes (relative names): ``clock``; every control period ``imu/data`` (frame
+``imu_link``), ``hoof_contacts`` (with ``reset_stamp``: the first tick after the latest
+``hw_sim/reset``, 0 before any; the estimator re-anchors odom there) and
+``joint_states``, in that order, then ``ground_truth/odom`` (frame ``map``, child
+``base_footprint``) and ``ground_truth/state`` (BallbotState, frame ``map``; for
+evaluation only) when someone listens; ``scan`` at ``laser.rate`` (frame ``laser``);
+``hw_sim/status`` (``ok`` | ``watchdog`` | ``fallen``, transient-local) on change, before
+that tick's sensors; ``hw_sim/disturbance`` (the push being applied); ``diagnostics``.
+Subscribes ``ball_motor_cmd``, ``yaw_cmd``, ``leg_cmd``, ``arm_cmd`` (each applied from
+the next period it arrives in; refused and reported when invalid). Services
+``hw_sim/apply_disturbance``, ``hw_sim/reset``, ``hw_sim/set_obstacles``.
 
-Time (docs/architecture.md): the node's own timers run on the steady clock (it makes
-simulated time, so it never follows ``clock`` itself). Real-time mode advances control
-periods to keep simulated time = ``real_time_factor`` x wall time. Lockstep mode: after
-publishing tick k it advances only when every ``lockstep_topics`` topic that has a
-publisher delivered a message stamped >= k, or after ``lockstep_timeout`` wall seconds
-(counted, reported). At tick 0 it waits up to ``lockstep_start_timeout`` for publishers
-of all lockstep topics and for their first answer (and, with
-``lockstep_start_with_observer``, for a subscriber of ``ground_truth/state``),
-republishing the tick-0 sensors every 0.1 s so late-discovered controllers get them.
+Time: hw_sim makes simulated time (its own timers run on the steady clock). Sensors of
+tick k go out, the controllers answer with commands stamped k, and the period k -> k+1
+is integrated with them.
+
+* Real time: tick k is due at wall time ``k / (control_rate x real_time_factor)`` from
+  the start. A period whose ball command (stamped k) had not arrived when it was
+  integrated is *late*; a tick published more than a period after it was due (the
+  process fell behind) is a *deadline miss*; both are counted in diagnostics.
+* Lockstep: tick k+1 is integrated once the ball command stamped k has arrived, or
+  after ``lockstep_timeout`` wall seconds (then with the last command; counted and
+  reported). Before tick 0 it waits (at most ``lockstep_start_timeout``) for a
+  ``ball_motor_cmd`` publisher and a subscriber on each ``lockstep_start_subscribers``
+  topic.
+
+With hw_sim and the controllers in one process (the real-time layout) the controllers
+answer inside the sensors' publish (``ballbot_common.node``), so every period's
+commands are there when it is integrated, in real time as in lockstep.
 """
 from __future__ import annotations
 
@@ -30,39 +38,27 @@ import time
 from ballbot_msgs.msg import (ArmCommand, BallbotState, BallMotorCommand, HoofContacts,
                               LegCommand, YawCommand)
 from ballbot_msgs.srv import ApplyDisturbance, ResetSimulation, SetObstacles
-from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import WrenchStamped
 from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
-from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import Imu, JointState, LaserScan
 from std_msgs.msg import String
 
-from ballbot_common.node_params import declare_from_config
-from ballbot_common.discovery import publisher_count_cache
+from ballbot_common import qos
+from ballbot_common.node import BallbotNode
 from ballbot_common.node_main import run
-from ballbot_common.publication_counter import count_publications, has_audience
-
-from ..command_book import CommandBook
+from ballbot_common.stamps import stamp_ns, to_stamp
+from ballbot_dynamics.config import in_range, length, non_negative, one_of, positive
 
 from ..maps import MapError
 from ..obstacles import Obstacle
 from ..sensors import quaternion_from_euler
-from ..simulator import MODELS, Simulator
+from ..sim_config import MODELS, SimConfig
+from ..simulator import Simulator
 
 PACKAGE = "ballbot_hw_sim"
-COMMAND_TOPICS = ("ball_motor_cmd", "yaw_cmd", "leg_cmd", "arm_cmd")
-
-#: sensors and commands: reliable, depth 10 (lockstep must not lose a message)
-SENSOR_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
-                        reliability=ReliabilityPolicy.RELIABLE,
-                        durability=DurabilityPolicy.VOLATILE)
-LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                         reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 DESCRIPTIONS = {
     "model": "ballbot_dynamics model to integrate: ballbot_3d or ballbot_3d_arms (adds the arm joints)",
@@ -71,18 +67,12 @@ DESCRIPTIONS = {
     "physics_rate": "Hz, fixed RK4 integration rate (multiple of control_rate, divides 1e9)",
     "control_rate": "Hz, rate of sensor messages and command periods",
     "real_time_factor": "real-time mode: simulated seconds per wall second",
-    "lockstep": "true: advance a control period only when its commands arrived (see lockstep_topics)",
-    "lockstep_topics": "command topics waited for in lockstep (those that have a publisher)",
-    "lockstep_timeout": "wall s to wait for a tick's commands before going on with the last ones",
-    "lockstep_start_timeout": "wall s to wait at tick 0 for publishers of all lockstep topics and their first answer",
-    "lockstep_start_with_observer": "lockstep: also wait at tick 0 (within lockstep_start_timeout) until ground_truth/state has a subscriber, so an evaluation records from the first tick",
+    "lockstep": "true: advance tick k only once the ball command answering tick k arrived (deterministic, as fast as the controllers answer)",
+    "lockstep_timeout": "wall s to wait for a tick's ball command before going on with the last one (counted, reported)",
+    "lockstep_start_timeout": "wall s to wait at tick 0 for a ball_motor_cmd publisher and a subscriber on each lockstep_start_subscribers topic",
+    "lockstep_start_subscribers": "lockstep: topics that need a subscriber before tick 0 is published (e.g. ground_truth/state for an evaluation from the first tick)",
     "clock_rate": "Hz of simulated time at which clock is published (0 = every control period); "
                   "use_sim_time nodes see time advance in these steps",
-    "lockstep_lag_topics": "lockstep: command topics applied one control period late (the command "
-                           "stamped k-1 at tick k), so their controllers run beside the "
-                           "balance loop instead of on its critical path",
-    "lockstep_pace": "lockstep only: 0 = as fast as the graph answers; > 0 = also never faster than "
-                     "this many simulated seconds per wall second (watchable, still deterministic)",
     "friction": "apply the model's ball friction (Coulomb D_c + viscous D_v, eq. 3.6)",
     "coulomb_smoothing": "rad/s, tanh width replacing sign() in the Coulomb friction (numerical; 0 = exact sign)",
     "diagnostics_period": "simulated s between periodic diagnostics messages",
@@ -98,11 +88,6 @@ DESCRIPTIONS = {
     "yaw.viscous": "N m s/rad, yaw bearing viscous friction",
     "yaw.coulomb": "N m, yaw bearing Coulomb friction",
     "yaw.smoothing": "rad/s, tanh width of the yaw Coulomb friction",
-    "legs.azimuths": "rad, body-frame azimuth of legs 1..3 (leg 1 front)",
-    "legs.attach_radius": "m, distance of a leg screw's top from the body axis",
-    "legs.attach_height": "m, height of the leg screw tops above the ball centre along the body axis",
-    "legs.splay": "rad, screw axis angle outwards from the body axis",
-    "legs.max_length": "m, leg screw travel (position at full extension)",
     "legs.max_speed": "m/s, leg screw speed limit",
     "legs.stall_force": "N, vertical hoof force at which an extending leg motor stalls",
     "legs.stiffness": "N/m, hoof-floor contact stiffness",
@@ -119,7 +104,6 @@ DESCRIPTIONS = {
     "disturbance.max_force": "N, largest accepted hw_sim/apply_disturbance force",
     "disturbance.max_duration": "s, longest accepted disturbance",
     "disturbance.max_height": "m, highest accepted disturbance point above the ball centre",
-    "imu.height": "m, IMU position above the ball centre on the body axis",
     "imu.orientation_noise": "rad, std of the filtered roll/pitch/yaw",
     "imu.orientation_bias": "rad, bias of roll, pitch, yaw",
     "imu.gyro_noise": "rad/s, std of the body rates",
@@ -137,145 +121,112 @@ DESCRIPTIONS = {
     "laser.range_min": "m, closer readings are -inf",
     "laser.range_max": "m, no return beyond (+inf)",
     "laser.noise": "m, std of the range noise",
-    "laser.height": "m, scan plane above the floor",
-    "laser.forward": "m, laser ahead of the body axis",
 }
-
-
-def _pos(v):
-    return True if v > 0 else "must be > 0"
-
-
-def _nonneg(v):
-    return True if v >= 0 else "must be >= 0"
-
-
-def _len(n):
-    def validate(v):
-        return True if len(v) == n else f"must have {n} entries"
-    return validate
 
 
 VALIDATORS = {
-    "model": lambda v: True if v in MODELS else f"must be one of {MODELS}",
+    "model": one_of(*MODELS),
     "physics_rate": lambda v: True if v > 0 and 1_000_000_000 % v == 0 else "must be > 0 and divide 1e9",
-    "control_rate": _pos, "real_time_factor": _pos, "lockstep_timeout": _pos,
-    "lockstep_start_timeout": _nonneg,
-    "lockstep_lag_topics": lambda v: True if set(v) <= set(COMMAND_TOPICS) - {"ball_motor_cmd"} else f"only {sorted(set(COMMAND_TOPICS) - {'ball_motor_cmd'})}",
-    "clock_rate": _nonneg,
-    "lockstep_pace": _nonneg,
-    "lockstep_topics": lambda v: True if set(v) <= set(COMMAND_TOPICS) else f"only {COMMAND_TOPICS}",
-    "seed": _nonneg, "coulomb_smoothing": _nonneg, "diagnostics_period": _pos,
-    "drive.max_current": _pos, "yaw.max_torque": _pos, "yaw.viscous": _nonneg,
-    "yaw.coulomb": _nonneg, "yaw.smoothing": _pos,
-    "legs.azimuths": _len(3), "legs.attach_radius": _pos, "legs.attach_height": _pos,
-    "legs.splay": lambda v: True if 0 <= v < math.pi / 2 else "must be in [0, pi/2)",
-    "legs.max_length": _pos, "legs.max_speed": _pos, "legs.stall_force": _pos,
-    "legs.stiffness": _pos, "legs.damping": _nonneg, "legs.switch_travel": _nonneg,
-    "legs.deploy_speed": _pos, "arms.lower": _len(4), "arms.upper": _len(4),
-    "arms.max_torque": _pos, "arms.limit_stiffness": _nonneg, "arms.limit_damping": _nonneg,
-    "safety.watchdog_timeout": _pos,
+    "control_rate": in_range(10.0, 2000.0), "real_time_factor": in_range(0.01, 100.0),
+    "lockstep_timeout": positive, "lockstep_start_timeout": non_negative,
+    "clock_rate": non_negative, "seed": non_negative, "coulomb_smoothing": non_negative,
+    "diagnostics_period": positive,
+    "drive.max_current": positive, "yaw.max_torque": positive, "yaw.viscous": non_negative,
+    "yaw.coulomb": non_negative, "yaw.smoothing": positive,
+    "legs.max_speed": positive, "legs.stall_force": positive,
+    "legs.stiffness": positive, "legs.damping": non_negative, "legs.switch_travel": non_negative,
+    "legs.deploy_speed": positive, "arms.lower": length(4), "arms.upper": length(4),
+    "arms.max_torque": positive, "arms.limit_stiffness": non_negative,
+    "arms.limit_damping": non_negative, "safety.watchdog_timeout": positive,
     "safety.fall_angle": lambda v: True if 0 < v < math.pi / 2 else "must be in (0, pi/2)",
-    "disturbance.max_force": _pos, "disturbance.max_duration": _pos, "disturbance.max_height": _pos,
-    "imu.orientation_noise": _nonneg, "imu.orientation_bias": _len(3), "imu.gyro_noise": _nonneg,
-    "imu.gyro_bias": _len(3), "imu.accel_noise": _nonneg, "imu.accel_bias": _len(3),
-    "encoders.ball_resolution": _nonneg, "encoders.yaw_resolution": _nonneg,
-    "encoders.leg_resolution": _nonneg, "encoders.arm_resolution": _nonneg,
-    "laser.rate": _pos, "laser.angle_increment": _pos, "laser.range_min": _nonneg,
-    "laser.range_max": _pos, "laser.noise": _nonneg, "laser.height": _pos,
+    "disturbance.max_force": positive, "disturbance.max_duration": positive,
+    "disturbance.max_height": positive,
+    "imu.orientation_noise": non_negative, "imu.orientation_bias": length(3),
+    "imu.gyro_noise": non_negative, "imu.gyro_bias": length(3), "imu.accel_noise": non_negative,
+    "imu.accel_bias": length(3),
+    "encoders.ball_resolution": non_negative, "encoders.yaw_resolution": non_negative,
+    "encoders.leg_resolution": non_negative, "encoders.arm_resolution": non_negative,
+    "laser.rate": positive, "laser.angle_increment": positive, "laser.range_min": non_negative,
+    "laser.range_max": positive, "laser.noise": non_negative,
 }
 
-
-def ns_to_time(ns: int) -> Time:
-    return Time(sec=int(ns // 1_000_000_000), nanosec=int(ns % 1_000_000_000))
-
-
-def time_to_ns(stamp) -> int:
-    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+#: wall s a lockstep callback integrates at most before it lets the executor serve
+#: services and outside messages
+LOCKSTEP_SLICE = 0.02
+STEADY = ClockType.STEADY_TIME
 
 
-class HwSimNode(Node):
+class _Latency:
+    """Wall time from a tick's sensors out to its ball command in (the controllers'
+    round trip): p50, p99 and max over each diagnostics period."""
+
+    def __init__(self):
+        self.sent: tuple[int, float] | None = None
+        self.samples: list[float] = []
+
+    def sensors_sent(self, k: int) -> None:
+        self.sent = (k, time.monotonic())
+
+    def answered(self, k: int) -> None:
+        if self.sent is not None and self.sent[0] == k:
+            self.samples.append(time.monotonic() - self.sent[1])
+            self.sent = None
+
+    def summary_ms(self) -> dict[str, float]:
+        lat, self.samples = sorted(self.samples), []
+        if not lat:
+            return {"p50": math.nan, "p99": math.nan, "max": math.nan}
+        q = lambda p: 1e3 * lat[min(len(lat) - 1, int(p * (len(lat) - 1) + 0.5))]  # noqa: E731
+        return {"p50": q(0.5), "p99": q(0.99), "max": 1e3 * lat[-1]}
+
+
+class HwSimNode(BallbotNode):
     def __init__(self, **kwargs):
         super().__init__("hw_sim", **kwargs)
-        count_publications(self)  # before any publisher: counts every publish()
-        p = declare_from_config(self, PACKAGE, DESCRIPTIONS, VALIDATORS)
-        if p["laser.angle_max"] <= p["laser.angle_min"]:
-            raise ValueError("parameter 'laser.angle_max' must exceed 'laser.angle_min'")
-        if p["physics_rate"] % p["control_rate"]:
-            raise ValueError("parameter 'physics_rate' must be a multiple of 'control_rate'")
-        self.p = p
-        self.closing = False
-        self.sim = Simulator(p)
+        p = self.p = self.declare_config(PACKAGE, DESCRIPTIONS, VALIDATORS)
+        self.sim = Simulator(SimConfig.from_params(p))
         self.lockstep = bool(p["lockstep"])
-        # arm_cmd means nothing to a model without arms: never wait for it there
-        self.lockstep_topics = [t for t in p["lockstep_topics"]
-                                if t != "arm_cmd" or self.sim.has_arms]
-
-        # clock every clock_every control periods (clock_rate 0: every period)
-        self.clock_every = 1 if p["clock_rate"] <= 0 else max(1, int(round(p["control_rate"] / p["clock_rate"])))
-        self.pub_clock = self.create_publisher(ClockMsg, "clock", QoSProfile(
-            depth=10, reliability=ReliabilityPolicy.RELIABLE))
-        self.pub_imu = self.create_publisher(Imu, "imu/data", SENSOR_QOS)
-        self.pub_joints = self.create_publisher(JointState, "joint_states", SENSOR_QOS)
-        self.pub_hoofs = self.create_publisher(HoofContacts, "hoof_contacts", SENSOR_QOS)
-        self.pub_scan = self.create_publisher(LaserScan, "scan", SENSOR_QOS)
-        self.pub_odom = self.create_publisher(Odometry, "ground_truth/odom", SENSOR_QOS)
-        self.pub_truth = self.create_publisher(BallbotState, "ground_truth/state", SENSOR_QOS)
-        self.pub_status = self.create_publisher(String, "hw_sim/status", LATCHED_QOS)
-        # every tick: the stamp of the first tick after the latest reset (0: none), so the
-        # estimator re-anchors at exactly that tick whatever order DDS delivers topics in
-        self.reset_stamp_ns = 0
-        self.pub_diag = self.create_publisher(DiagnosticArray, "diagnostics", 10)
-        # The push being applied (map frame, at the body), for bags and plots.
+        rate = self.sim.control_rate
+        self.clock_every = 1 if p["clock_rate"] <= 0 else max(1, int(round(rate / p["clock_rate"])))
+        sensor_qos = qos.sensor_profile(self.lockstep)
+        self.pub_clock = self.create_publisher(ClockMsg, "clock", qos.CONTROL)
+        self.pub_status = self.create_publisher(String, "hw_sim/status", qos.LATCHED)
+        self.pub_imu = self.create_publisher(Imu, "imu/data", sensor_qos)
+        self.pub_hoofs = self.create_publisher(HoofContacts, "hoof_contacts", sensor_qos)
+        self.pub_joints = self.create_publisher(JointState, "joint_states", sensor_qos)
+        self.pub_scan = self.create_publisher(LaserScan, "scan", sensor_qos)
+        self.pub_odom = self.create_publisher(Odometry, "ground_truth/odom", qos.CONTROL)
+        self.pub_truth = self.create_publisher(BallbotState, "ground_truth/state", qos.CONTROL)
         self.pub_push = self.create_publisher(WrenchStamped, "hw_sim/disturbance", 10)
-        self.pushing = False
-
-        self.subs = {
-            "ball_motor_cmd": self.create_subscription(BallMotorCommand, "ball_motor_cmd",
-                                                       self._on_ball, SENSOR_QOS),
-            "yaw_cmd": self.create_subscription(YawCommand, "yaw_cmd", self._on_yaw, SENSOR_QOS),
-            "leg_cmd": self.create_subscription(LegCommand, "leg_cmd", self._on_legs, SENSOR_QOS),
-            "arm_cmd": self.create_subscription(ArmCommand, "arm_cmd", self._on_arms, SENSOR_QOS),
-        }
-        # asked per command message: a cached graph query (0.2 s: a controller that
-        # appears is waited for soon)
-        self.has_publishers = {t: publisher_count_cache(self, sub.topic_name, every=0.2)
-                               for t, sub in self.subs.items()}
-        # per-period command bookkeeping; lockstep: lag topics applied one period late
-        self.book = CommandBook(COMMAND_TOPICS, self.lockstep_topics,
-                                p["lockstep_lag_topics"] if self.lockstep else (),
-                                self.sim.control_period_ns, self.has_publishers)
+        self.pub_diag = self.create_publisher(DiagnosticArray, "diagnostics", 10)
+        self.create_subscription(BallMotorCommand, "ball_motor_cmd", self._on_ball, qos.CONTROL)
+        self.create_subscription(YawCommand, "yaw_cmd", self._on_yaw, qos.CONTROL)
+        self.create_subscription(LegCommand, "leg_cmd", self._on_legs, qos.CONTROL)
+        self.create_subscription(ArmCommand, "arm_cmd", self._on_arms, qos.CONTROL)
         self.create_service(ApplyDisturbance, "hw_sim/apply_disturbance", self._srv_disturbance)
         self.create_service(ResetSimulation, "hw_sim/reset", self._srv_reset)
         self.create_service(SetObstacles, "hw_sim/set_obstacles", self._srv_obstacles)
 
-        # diagnostics bookkeeping (the loop's timing: self.book)
-        self.counts = {"refused": 0, "saturated": 0, "lockstep_timeouts": 0}
+        self.reset_stamp_ns = 0              # first tick after the latest reset (0: none)
+        self.ball_cmd_ns = -1                # stamp of the newest ball command received
+        self.counts = {"refused": 0, "saturated": 0, "lockstep_timeouts": 0, "periods": 0,
+                       "late": 0, "deadline_misses": 0}
         self.window = {"error": [], "warn": []}
+        self.latency = _Latency()
         self.last_diag_tick = -10**12
         self.last_status = None
-        self.wall_start = time.monotonic()
+        self.pushing = False
+        self.started = False                 # tick 0 published
+        self.in_tick = False                 # publishing a tick: commands arrive inside
+        self.created = self.wait_start = self.wall_start = time.monotonic()
         self.sim_start = self.sim.time
-
-        steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self.started = not self.lockstep
-        self.created = time.monotonic()
-        self.wait_start = self.created
-        self.last_republish = self.created
-        self.rt_anchor = (time.monotonic(), self.sim.control_tick)
-        # lockstep: the timer only paces, times out and re-sends tick 0
-        period = (0.002 if p["lockstep_pace"] > 0 else 0.01) if self.lockstep else max(0.001, min(0.005, 1.0 / p["control_rate"] / p["real_time_factor"]))
-        self.max_catchup = max(20, int(4 * period * p["real_time_factor"] * p["control_rate"]))
-        self.timer = self.create_timer(period, self._on_timer, clock=steady)
-        self._publish_tick()
+        self.rt_anchor = (0.0, 0)            # (wall, tick) the real-time schedule counts from
+        period = 0.005 if self.lockstep else max(0.001, min(0.005, 1.0 / rate / p["real_time_factor"]))
+        self.timer = self.create_timer(period, self._on_timer, clock=Clock(clock_type=STEADY))
+        self.kick = self.create_guard_condition(self._run_lockstep)
         self.get_logger().info(
             f"hw_sim: model {p['model']}, map {p['map']!r}, physics {p['physics_rate']} Hz, "
-            f"control {p['control_rate']} Hz, {'lockstep' if self.lockstep else 'real time x%g' % p['real_time_factor']}")
-
-    def destroy_node(self):
-        self.closing = True
-        self.timer.cancel()
-        return super().destroy_node()
+            f"control {rate} Hz, {'lockstep' if self.lockstep else 'real time x%g' % p['real_time_factor']}")
 
     # -- commands ----------------------------------------------------------------------
     def _count(self, result) -> None:
@@ -283,97 +234,98 @@ class HwSimNode(Node):
             self.counts["refused"] += 1
         elif result.saturated:
             self.counts["saturated"] += 1
-
-    def _command(self, topic: str, msg, apply) -> None:
-        """Apply a command now, or (lockstep, a ``lockstep_lag_topics`` topic) keep it
-        for the control period after the one it answers (``CommandBook.due``)."""
-        result = self.book.received(topic, time_to_ns(msg.header.stamp), msg, apply)
-        if result is not None:
-            self._count(result)
         self._collect_events()
-        if self.lockstep:
-            self._try_advance()
 
     def _on_ball(self, msg: BallMotorCommand) -> None:
-        self._command("ball_motor_cmd", msg, lambda m: self.sim.set_ball_currents(list(m.currents)))
+        """A refused command still answers its tick (lockstep goes on with the currents
+        held; the watchdog counts only valid commands)."""
+        self._count(self.sim.set_ball_currents(list(msg.currents)))
+        k = stamp_ns(msg.header.stamp)
+        self.ball_cmd_ns = max(self.ball_cmd_ns, k)
+        self.latency.answered(k)
+        if self.lockstep and not self.in_tick:
+            self._run_lockstep()
 
     def _on_yaw(self, msg: YawCommand) -> None:
-        self._command("yaw_cmd", msg, lambda m: self.sim.set_yaw_torque(m.torque))
+        self._count(self.sim.set_yaw_torque(msg.torque))
 
     def _on_legs(self, msg: LegCommand) -> None:
-        self._command("leg_cmd", msg, lambda m: self.sim.set_leg_velocities(list(m.velocity)))
+        self._count(self.sim.set_leg_velocities(list(msg.velocity)))
 
     def _on_arms(self, msg: ArmCommand) -> None:
-        self._command("arm_cmd", msg, lambda m: self.sim.set_arm_torques(list(m.joint_names),
-                                                                         list(m.effort)))
+        self._count(self.sim.set_arm_torques(list(msg.joint_names), list(msg.effort)))
 
     # -- time ---------------------------------------------------------------------------
-    def _try_advance(self) -> None:
-        now = time.monotonic()
-        if not self.started:
-            all_there = all(self.has_publishers[t]() for t in self.lockstep_topics)
-            # every controller must have answered tick 0 itself: the run starts the same way
-            observed = not self.p["lockstep_start_with_observer"] or self.pub_truth.get_subscription_count() > 0
-            if not (all_there and observed and self.book.ready(self.sim.stamp_ns, lag=False)) \
-                    and now - self.created < self.p["lockstep_start_timeout"]:
-                if now - self.last_republish > 0.1:
-                    self.last_republish = now
-                    self._publish_tick(republish=True)
-                return
-            self.started = True
-            self.wait_start = now
-            self.pace_anchor = (now, self.sim.control_tick)
-            self.get_logger().info(
-                f"lockstep: starting after {now - self.created:.2f} s; lockstep topics with "
-                f"publishers: {[t for t in self.lockstep_topics if self.has_publishers[t]()]}")
-        pace = self.p["lockstep_pace"]
-        if pace > 0.0:
-            anchor_wall, anchor_tick = self.pace_anchor
-            allowed = anchor_tick + (now - anchor_wall) * pace * self.p["control_rate"]
-            if self.sim.control_tick >= allowed:
-                self.wait_start = max(self.wait_start, now)  # waiting for the wall clock, not for commands
-                return
-        if self.book.ready(self.sim.stamp_ns):
-            self._advance()
-        elif now - self.wait_start > self.p["lockstep_timeout"]:
-            self.counts["lockstep_timeouts"] += 1
-            missing = self.book.missing(self.sim.stamp_ns)
-            self.window["warn"].append(f"lockstep: no {missing} for tick {self.sim.control_tick} "
-                                       f"within {self.p['lockstep_timeout']} s; went on")
-            self._advance()
+    def _ready_to_start(self, now: float) -> bool:
+        if not self.lockstep or now - self.created >= self.p["lockstep_start_timeout"]:
+            return True
+        topics = ["ball_motor_cmd"]
+        if self.count_publishers(topics[0]) == 0:
+            return False
+        return all(self.count_subscribers(t) > 0 for t in self.p["lockstep_start_subscribers"])
+
+    def _start(self) -> None:
+        self.started = True
+        self.rt_anchor = (time.monotonic(), self.sim.control_tick)
+        self.wait_start = time.monotonic()
+        self._publish_tick()
 
     def _on_timer(self) -> None:
-        if self.closing:
+        now = time.monotonic()
+        if not self.started:
+            if self._ready_to_start(now):
+                self._start()
             return
         if self.lockstep:
-            self._try_advance()
+            self._run_lockstep()
             return
-        now = time.monotonic()
         anchor_wall, anchor_tick = self.rt_anchor
-        target = anchor_tick + int((now - anchor_wall) * self.p["real_time_factor"] * self.p["control_rate"])
-        behind = target - self.sim.control_tick
-        if behind > self.max_catchup:          # cannot keep up: do not spiral, re-anchor
+        due = anchor_tick + int((now - anchor_wall) * self.p["real_time_factor"] * self.sim.control_rate)
+        behind = due - self.sim.control_tick
+        if behind > 1:
+            self.counts["deadline_misses"] += behind - 1
+        if behind > max(20, self.sim.control_rate // 10):   # cannot keep up: re-anchor
             self.window["warn"].append(f"real time: {behind} control periods behind; re-anchored")
             self.rt_anchor = (now, self.sim.control_tick)
             behind = 1
         for _ in range(max(0, behind)):
             self._advance()
 
+    def _run_lockstep(self) -> None:
+        """Advance while each tick's ball command is in (a slice of wall time at most)."""
+        if not self.started or self.in_tick:
+            return
+        t_end = time.monotonic() + LOCKSTEP_SLICE
+        while True:
+            now = time.monotonic()
+            if self.ball_cmd_ns >= self.sim.stamp_ns:
+                pass
+            elif now - self.wait_start > self.p["lockstep_timeout"]:
+                self.counts["lockstep_timeouts"] += 1
+                self.window["warn"].append(
+                    f"lockstep: no ball_motor_cmd for tick {self.sim.control_tick} within "
+                    f"{self.p['lockstep_timeout']} s; went on")
+            else:
+                return                       # waiting: the command's arrival calls again
+            if now > t_end:
+                self.kick.trigger()          # go on after the executor's other work
+                return
+            self._advance()
+
     def _advance(self) -> None:
-        for msg, apply in self.book.due(self.sim.stamp_ns):
-            self._count(apply(msg))
-        self.book.integrating(self.sim.stamp_ns)
+        """Integrate the period from the current tick and publish the next tick."""
+        self.counts["periods"] += 1
+        if self.ball_cmd_ns < self.sim.stamp_ns:
+            self.counts["late"] += 1
         try:
             self.sim.step_control()
         except FloatingPointError as exc:
             self.get_logger().error(f"{exc}; resetting to the initial state")
             self.window["error"].append(str(exc))
-            p = self.p
-            self.sim.reset(p["initial.x"], p["initial.y"], p["initial.yaw"], p["initial.roll"],
-                           p["initial.pitch"], p["initial.legs_down"])
-            self.reset_stamp_ns = self.sim.stamp_ns     # published next, from the reset state
+            i = self.sim.config.initial
+            self.sim.reset(i.x, i.y, i.yaw, i.roll, i.pitch, i.legs_down)
+            self.reset_stamp_ns = self.sim.stamp_ns
         self.wait_start = time.monotonic()
-        self._collect_events()
         self._publish_tick()
 
     # -- publishing ---------------------------------------------------------------------
@@ -382,9 +334,47 @@ class HwSimNode(Node):
             if level in self.window:
                 self.window[level].append(text)
 
-    def _publish_tick(self, republish: bool = False) -> None:
+    def _publish_tick(self) -> None:
+        """The tick's status (if changed), sensors, then what observers take."""
         sim, m = self.sim, self.sim.measurement
-        stamp = ns_to_time(m.stamp_ns)
+        self._collect_events()
+        status = sim.status
+        changed = status != self.last_status
+        if changed:
+            self.pub_status.publish(String(data=status))
+            self.last_status = status
+        stamp = to_stamp(m.stamp_ns)
+        if m.tick % self.clock_every == 0:
+            self.pub_clock.publish(ClockMsg(clock=stamp))
+        self.latency.sensors_sent(m.stamp_ns)
+        self.in_tick = True
+        try:
+            self.pub_imu.publish(self._imu(stamp, m))
+            hoofs = HoofContacts()
+            hoofs.header.stamp = stamp
+            hoofs.contact = [bool(c) for c in m.hoof_contact]
+            hoofs.reset_stamp = to_stamp(self.reset_stamp_ns)
+            self.pub_hoofs.publish(hoofs)
+            js = JointState()
+            js.header.stamp = stamp
+            js.name = m.joint_names
+            js.position = [float(v) for v in m.joint_position]
+            js.velocity = [float(v) for v in m.joint_velocity]
+            js.effort = [float(v) for v in m.joint_effort]
+            self.pub_joints.publish(js)
+        finally:
+            self.in_tick = False
+        if self.pub_truth.has_audience() or self.pub_odom.has_audience():
+            self._publish_truth(stamp, m.truth)
+        if m.scan is not None:
+            self._publish_scan(stamp, m.scan)
+        self._publish_push(stamp)
+        period_ticks = int(round(self.p["diagnostics_period"] * sim.control_rate))
+        if changed or self.window["error"] or m.tick - self.last_diag_tick >= period_ticks:
+            self._publish_diagnostics(stamp)
+            self.last_diag_tick = m.tick
+
+    def _imu(self, stamp, m) -> Imu:
         imu = Imu()
         imu.header.stamp, imu.header.frame_id = stamp, "imu_link"
         q = m.imu.orientation
@@ -393,49 +383,16 @@ class HwSimNode(Node):
             float(v) for v in m.imu.angular_velocity)
         imu.linear_acceleration.x, imu.linear_acceleration.y, imu.linear_acceleration.z = (
             float(v) for v in m.imu.linear_acceleration)
-        on, gn, an = (self.p["imu.orientation_noise"], self.p["imu.gyro_noise"], self.p["imu.accel_noise"])
-        imu.orientation_covariance = _diag3(on ** 2)
-        imu.angular_velocity_covariance = _diag3(gn ** 2)
-        imu.linear_acceleration_covariance = _diag3(an ** 2)
-        self.pub_imu.publish(imu)
-
-        hoofs = HoofContacts()
-        hoofs.header.stamp = stamp
-        hoofs.contact = [bool(c) for c in m.hoof_contact]
-        hoofs.reset_stamp = ns_to_time(self.reset_stamp_ns)
-        self.pub_hoofs.publish(hoofs)
-        js = JointState()
-        js.header.stamp = stamp
-        js.name = m.joint_names
-        js.position = [float(v) for v in m.joint_position]
-        js.velocity = [float(v) for v in m.joint_velocity]
-        js.effort = [float(v) for v in m.joint_effort]
-        self.pub_joints.publish(js)
-        self.book.sensors_sent(m.stamp_ns)
-        # the estimator's three inputs go first: they start the tick's critical path
-        if not republish and m.tick % self.clock_every == 0:
-            self.pub_clock.publish(ClockMsg(clock=stamp))
-        if has_audience(self.pub_truth) or has_audience(self.pub_odom):
-            self._publish_truth(stamp, m.truth)
-        if m.scan is not None:
-            self._publish_scan(stamp, m.scan)
-        if republish:
-            return
-        self._publish_push(stamp)
-        status = sim.status
-        changed = status != self.last_status
-        if changed:
-            self.pub_status.publish(String(data=status))
-            self.last_status = status
-        period_ticks = int(round(self.p["diagnostics_period"] * self.p["control_rate"]))
-        if changed or self.window["error"] or m.tick - self.last_diag_tick >= period_ticks:
-            self._publish_diagnostics(stamp)
-            self.last_diag_tick = m.tick
+        c = self.sim.config.imu
+        imu.orientation_covariance = _diag3(c.orientation_noise ** 2)
+        imu.angular_velocity_covariance = _diag3(c.gyro_noise ** 2)
+        imu.linear_acceleration_covariance = _diag3(c.accel_noise ** 2)
+        return imu
 
     def _publish_truth(self, stamp, t: dict) -> None:
         odom = Odometry()
         odom.header.stamp, odom.header.frame_id = stamp, "map"
-        odom.child_frame_id = "base_link"
+        odom.child_frame_id = "base_footprint"
         odom.pose.pose.position.x, odom.pose.pose.position.y = float(t["x"]), float(t["y"])
         odom.pose.pose.position.z = float(t["z"])
         qx, qy, qz, qw = quaternion_from_euler(0.0, 0.0, float(t["heading"]))
@@ -516,11 +473,12 @@ class HwSimNode(Node):
                          KeyValue(key="sim_time", value=f"{self.sim.time:.3f}"),
                          KeyValue(key="achieved_real_time_factor", value=f"{rtf:.3f}"),
                          KeyValue(key="lockstep_timeouts", value=str(self.counts["lockstep_timeouts"])),
-                         KeyValue(key="ball_cmd_periods", value=str(self.book.periods)),
-                         KeyValue(key="ball_cmd_late", value=str(self.book.late))]
+                         KeyValue(key="ball_cmd_periods", value=str(self.counts["periods"])),
+                         KeyValue(key="ball_cmd_late", value=str(self.counts["late"])),
+                         KeyValue(key="deadline_misses", value=str(self.counts["deadline_misses"]))]
         # the controllers' round trip (sensors out -> ball command in), wall ms
         timing.values += [KeyValue(key=f"ball_cmd_latency_{k}_ms", value=f"{v:.3f}")
-                          for k, v in self.book.latency_ms().items()]
+                          for k, v in self.latency.summary_ms().items()]
         msg.status = [cmd, safety, timing]
         self.pub_diag.publish(msg)
         self.window = {"error": [], "warn": []}
@@ -538,6 +496,10 @@ class HwSimNode(Node):
         self.pushing = active
 
     # -- services -----------------------------------------------------------------------
+    def destroy_node(self):
+        self.timer.cancel()
+        return super().destroy_node()
+
     def _srv_disturbance(self, request, response):
         result = self.sim.apply_disturbance(request.force_x, request.force_y, request.duration,
                                             request.height)
@@ -551,7 +513,6 @@ class HwSimNode(Node):
         if result.accepted:
             # the next tick published is the first one integrated from the reset state
             self.reset_stamp_ns = self.sim.stamp_ns + self.sim.control_period_ns
-            self.book.drop_lagged()     # commands for the old state must not reach the new one
             self._collect_events()
             if self.sim.status != self.last_status:
                 self.pub_status.publish(String(data=self.sim.status))

@@ -11,20 +11,15 @@ from __future__ import annotations
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from nav_msgs.msg import OccupancyGrid
 from rclpy.clock import Clock, ClockType
-from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from ballbot_common.node_params import declare_from_config
+from ballbot_common import qos
+from ballbot_common.node import BallbotNode
 from ballbot_common.node_main import run
-from ballbot_common.publication_counter import count_publications
 
 from ..maps import MapError, OccupancyMap, load_map
 from ..sensors import quaternion_from_euler
 
 PACKAGE = "ballbot_hw_sim"
-MAP_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                     reliability=ReliabilityPolicy.RELIABLE,
-                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
 DESCRIPTIONS = {
     "map": "map name in ballbot_hw_sim/maps (lab, empty, corridor) or a Nav2 map YAML path",
     "frame_id": "frame of the published occupancy grid",
@@ -51,13 +46,12 @@ def grid_message(grid: OccupancyMap, frame_id: str, stamp) -> OccupancyGrid:
     return msg
 
 
-class MapServerNode(Node):
+class MapServerNode(BallbotNode):
     def __init__(self, **kwargs):
         super().__init__("map_server", **kwargs)
-        count_publications(self)  # before any publisher: counts every publish()
-        p = declare_from_config(self, PACKAGE, DESCRIPTIONS, VALIDATORS)
+        p = self.declare_config(PACKAGE, DESCRIPTIONS, VALIDATORS)
         self.grid = load_map(p["map"])            # MapError on a bad map: the node stops
-        self.pub = self.create_publisher(OccupancyGrid, "map", MAP_QOS)
+        self.pub = self.create_publisher(OccupancyGrid, "map", qos.LATCHED)
         self.pub.publish(grid_message(self.grid, p["frame_id"], self.get_clock().now().to_msg()))
         self.pub_diag = self.create_publisher(DiagnosticArray, "diagnostics", 10)
         self.map_name = p["map"]

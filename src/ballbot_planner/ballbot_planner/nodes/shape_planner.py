@@ -16,12 +16,11 @@ import threading
 import numpy as np
 from builtin_interfaces.msg import Duration
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rclpy.node import Node
 
 from ballbot_dynamics import MODEL_NAMES
 from ballbot_common.node_params import declare_from_config
 from ballbot_common.node_main import run
-from ballbot_common.publication_counter import count_publications
+from ballbot_common.node import BallbotNode
 from ballbot_msgs.msg import ReferencePoint, ReferenceTrajectory, ShapeTrajectory
 from ballbot_msgs.srv import PlanShapeTrajectory
 
@@ -119,10 +118,9 @@ def reference_message(plan, frame_id: str, stamp=None) -> ReferenceTrajectory:
     return msg
 
 
-class ShapePlannerNode(Node):
+class ShapePlannerNode(BallbotNode):
     def __init__(self, **kwargs):
         super().__init__("shape_planner", **kwargs)
-        count_publications(self)  # before any publisher: counts every publish()
         values = declare_from_config(self, PACKAGE, DESCRIPTIONS, VALIDATORS)
         self.default_frame = values["default_frame"]
         config = ServiceConfig(**{k: values[k] for k in ServiceConfig.__dataclass_fields__})

@@ -1,4 +1,4 @@
-"""The three legs: geometry, the rest-tilt relation, and the hoof/floor contact model.
+"""The three legs' geometry and the rest-tilt relation (robot description, ROS-free).
 
 Geometry (body frame: origin at the ball centre, z along the body axis, x towards the
 body's front, i.e. its heading). Leg i (i = 1, 2, 3) is a screw whose axis starts at
@@ -29,16 +29,10 @@ independent of the heading. So a hoof touches the floor when
 and its linearization at zero tilt is the legs-adjust relation of the thesis,
 ``s ~= K_leg [roll, pitch] + c_leg`` (``leg_linearization``).
 
-Contact model (used by the simulator, built symbolically by ``hoof_heights_expr``):
-each hoof is a stiff spring-damper against the floor acting vertically only (the
-hoofs carry ball casters, so the floor exerts no horizontal force on them):
-
-    N_i = max(0, k pen_i + c dpen_i/dt)   for pen_i = -height_i > 0, else 0.
-
-The screws are not back-drivable: the leg position follows its speed command
-(limited to ``max_speed``) unless the hoof's contact spring force reaches
-``stall_force`` while extending, then the motor stalls (s_i stays). The hoof switch closes when the hoof is
-within ``switch_travel`` of the floor.
+The numbers are the robot's (``config/robot.yaml``, ``legs:``; read with
+``ballbot_dynamics.robot.load_robot``): the simulator integrates the contact of these
+hoofs (``hoof_heights_expr``, its floor contact model in ballbot_hw_sim.plant) and the
+leg controller levels the body with ``leg_linearization``.
 """
 from __future__ import annotations
 
@@ -54,7 +48,7 @@ __all__ = ["LegGeometry", "floor_normal_row", "hoof_points_body", "hoof_heights"
 
 @dataclass(frozen=True)
 class LegGeometry:
-    """Leg mechanism numbers (hw_sim.yaml ``legs.*``) plus the ball radius (model)."""
+    """Leg mechanism numbers (robot.yaml ``legs``) plus the ball radius (model)."""
     azimuths: tuple[float, float, float]   # rad, alpha_i in the body frame
     attach_radius: float                   # m, rho
     attach_height: float                   # m, h_a above the ball centre along the body axis

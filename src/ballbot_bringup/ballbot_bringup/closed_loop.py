@@ -1,0 +1,371 @@
+"""The closed loop in one process: the simulated robot and the control stack (ROS-free).
+
+``simulate(duration, ...)`` steps ``ballbot_hw_sim.Simulator`` and
+``ballbot_control.stack.ControlStack`` period by period, exactly as the node graph does
+(sensors of tick k -> the stack -> the commands applied over period k), with scripted
+inputs at given simulated times (``events``: pushes, mode requests, cmd_vel, headings,
+references, arm trajectories) and returns the logged signals as arrays (``Log``).
+It is bitwise deterministic for a seed: scenarios, benches, policy verification and
+most control tests run here rather than through processes.
+
+``simulate_policy(policy, start_offset, seed)`` runs one motion policy from a start
+state near its start (the palette's verification), ``simulate_policies`` a chain.
+
+Everything goes through the simulator's and the stack's public interfaces; the node
+graph wraps the same two parts (hw_sim, the controller nodes).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Callable, Mapping, Sequence
+
+import numpy as np
+
+from ballbot_control.outer_loop import Reference
+from ballbot_control.parts import ArmTrajectory, Sensors
+from ballbot_control.stack import Commands, ControlStack
+from ballbot_hw_sim.sim_config import sim_config
+from ballbot_hw_sim.simulator import Measurement, Simulator
+
+__all__ = ["simulate", "Log", "Push", "Mode", "CmdVel", "Heading", "Follow", "Arms", "Reset",
+           "Call", "sensors_of", "simulate_policy", "simulate_policies", "PolicyRun",
+           "reference_of", "make_simulator"]
+
+
+# ------------------------------------------------------------------------------ events
+@dataclass(frozen=True)
+class Push:
+    """hw_sim/apply_disturbance: (fx, fy) N in the map frame for ``duration`` s at
+    ``height`` m above the ball centre (0: the body's centre of mass)."""
+    fx: float
+    fy: float
+    duration: float
+    height: float = 0.0
+
+
+@dataclass(frozen=True)
+class Mode:
+    """set_mode."""
+    mode: str
+
+
+@dataclass(frozen=True)
+class CmdVel:
+    """cmd_vel (m/s, odom frame); repeat it within the outer loop's cmd_vel_timeout."""
+    vx: float
+    vy: float
+
+
+@dataclass(frozen=True)
+class Heading:
+    """heading_cmd (rad, odom frame, continuous)."""
+    yaw: float
+
+
+@dataclass(frozen=True)
+class Follow:
+    """reference_trajectory: track ``reference`` (odom frame) from the next tick."""
+    reference: Reference
+    arms: ArmTrajectory | None = None
+
+
+@dataclass(frozen=True)
+class Arms:
+    """arm_trajectory (arms model)."""
+    trajectory: ArmTrajectory
+
+
+@dataclass(frozen=True)
+class Reset:
+    """hw_sim/reset (map frame)."""
+    x: float = 0.0
+    y: float = 0.0
+    yaw: float = 0.0
+    roll: float = 0.0
+    pitch: float = 0.0
+    legs_down: bool = False
+
+
+@dataclass(frozen=True)
+class Call:
+    """Anything else: ``fn(sim, stack)`` at that time (not picklable when a lambda)."""
+    fn: Callable[[Simulator, ControlStack], Any]
+
+
+# ------------------------------------------------------------------------------ log
+TRUTH_KEYS = ("x", "y", "vx", "vy", "roll", "pitch", "heading", "yaw_rate")
+EST_KEYS = ("x", "y", "vx", "vy", "roll", "pitch", "yaw")
+
+
+@dataclass
+class Log:
+    """Signals at every control tick (arrays over M ticks; map frame for the truth,
+    odom for the estimate). ``t`` is simulated time (s) of each tick's sensors."""
+    t: np.ndarray
+    truth: dict                 # TRUTH_KEYS -> (M,), "legs" (M, 3), "hoofs" (M, 3), "arms" (M, 4)
+    estimate: dict              # EST_KEYS -> (M,)
+    lean_command: np.ndarray    # (M, 2) [roll, pitch] the outer loop commanded, rad
+    currents: np.ndarray        # (M, 4) A commanded
+    yaw_torque: np.ndarray      # (M,) N m
+    leg_speeds: np.ndarray      # (M, 3) m/s
+    arm_torques: np.ndarray | None
+    mode: list                  # (M,) the mode the state carried
+    status: list                # (M,) hw_sim status
+    push: np.ndarray            # (M, 2) N, the push being applied (map frame)
+    events: list                # (t, source, text): requests, refusals, controller events
+    physics: dict = field(default_factory=dict)   # record_physics: "t", "position", "velocity", "acceleration"
+
+    @property
+    def fallen(self) -> bool:
+        return "fallen" in self.status
+
+    def lean(self) -> np.ndarray:
+        """Body lean from vertical (rad) at each tick."""
+        c = np.cos(self.truth["roll"]) * np.cos(self.truth["pitch"])
+        return np.arccos(np.clip(c, -1.0, 1.0))
+
+    def window(self, t0: float = -math.inf, t1: float = math.inf) -> np.ndarray:
+        """Boolean mask of the ticks with t0 <= t <= t1; an empty window is an error."""
+        mask = (self.t >= t0 - 1e-12) & (self.t <= t1 + 1e-12)
+        if not np.any(mask):
+            raise ValueError(f"no samples between {t0} and {t1} s (run: {self.t[0]}..{self.t[-1]} s)")
+        return mask
+
+    def mode_changes(self) -> list[tuple[float, str]]:
+        out, last = [], None
+        for t, m in zip(self.t, self.mode):
+            if m != last:
+                out.append((float(t), m))
+                last = m
+        return out
+
+
+class _Recorder:
+    def __init__(self, has_arms: bool):
+        self.has_arms = has_arms
+        self.t, self.mode, self.status, self.push = [], [], [], []
+        self.truth = {k: [] for k in TRUTH_KEYS + ("legs", "hoofs") + (("arms",) if has_arms else ())}
+        self.est = {k: [] for k in EST_KEYS}
+        self.lean, self.cur, self.yaw, self.legs, self.arms = [], [], [], [], []
+
+    def add(self, m: Measurement, sim: Simulator, c: Commands) -> None:
+        tr = m.truth
+        self.t.append(m.stamp_ns * 1e-9)
+        for k in TRUTH_KEYS:
+            self.truth[k].append(tr[k])
+        self.truth["legs"].append(tr["legs"])
+        self.truth["hoofs"].append(tr["hoof_contact"])
+        if self.has_arms:
+            self.truth["arms"].append(tr["arms"])
+        s = c.state
+        for k in EST_KEYS:
+            self.est[k].append(getattr(s, k))
+        self.lean.append((c.angle_command.roll, c.angle_command.pitch))
+        self.cur.append(c.currents)
+        self.yaw.append(c.yaw_torque)
+        self.legs.append(c.leg_speeds)
+        if c.arm_torques is not None:
+            self.arms.append(c.arm_torques)
+        self.mode.append(s.mode)
+        self.status.append(sim.status)
+        self.push.append(sim.push_force_map if sim.push_ticks_left > 0 else (0.0, 0.0))
+
+    def log(self, events, physics) -> Log:
+        a = np.asarray
+        return Log(a(self.t), {k: a(v, dtype=float) for k, v in self.truth.items()},
+                   {k: a(v, dtype=float) for k, v in self.est.items()}, a(self.lean).reshape(-1, 2),
+                   a(self.cur).reshape(-1, 4), a(self.yaw), a(self.legs).reshape(-1, 3),
+                   a(self.arms).reshape(-1, 4) if self.arms else None, self.mode, self.status,
+                   a(self.push).reshape(-1, 2), events, physics)
+
+
+# ------------------------------------------------------------------------------ the loop
+def sensors_of(m: Measurement, sim: Simulator, reset_ns: int = 0) -> Sensors:
+    """The estimator's input from the simulator's sensors of one tick (what hw_sim's
+    imu/data, joint_states and hoof_contacts carry, and its status)."""
+    joints = {n: (float(p), float(v)) for n, p, v in
+              zip(m.joint_names, m.joint_position, m.joint_velocity)}
+    return Sensors(m.stamp_ns, tuple(m.imu.orientation), tuple(float(w) for w in m.imu.angular_velocity),
+                   joints, tuple(bool(h) for h in m.hoof_contact), reset_ns, sim.status)
+
+
+def apply_commands(sim: Simulator, c: Commands) -> None:
+    sim.set_ball_currents(c.currents)
+    sim.set_yaw_torque(c.yaw_torque)
+    sim.set_leg_velocities(c.leg_speeds)
+    if c.arm_torques is not None:
+        from ballbot_hw_sim.simulator import ARM_JOINTS
+        sim.set_arm_torques(ARM_JOINTS, c.arm_torques)
+
+
+def make_simulator(model: str = "ballbot_3d", rate: float = 200.0, seed: int = 0,
+                   noise: bool = True, friction: bool = True, legs_down: bool = False,
+                   x: float = 0.0, y: float = 0.0, yaw: float = 0.0,
+                   overrides: Mapping[str, Any] | None = None, laser: bool = False) -> Simulator:
+    """A Simulator from hw_sim's config with the closed loop's usual settings: no map
+    (no laser) unless ``laser``, ``noise`` False zeroes the IMU and laser noise."""
+    control = int(round(rate))
+    physics = 1000 if 1000 % control == 0 else control * 5
+    values = {"model": model, "control_rate": control, "physics_rate": physics, "seed": int(seed),
+              "friction": bool(friction), "initial.legs_down": bool(legs_down),
+              "initial.x": float(x), "initial.y": float(y), "initial.yaw": float(yaw)}
+    if not noise:
+        values.update({"imu.orientation_noise": 0.0, "imu.gyro_noise": 0.0,
+                       "imu.accel_noise": 0.0, "laser.noise": 0.0})
+    values.update(overrides or {})
+    return Simulator(sim_config(values), load_grid=laser)
+
+
+def _apply_event(ev, sim: Simulator, stack: ControlStack, t: float, events: list, reset) -> None:
+    if isinstance(ev, Push):
+        r = sim.apply_disturbance(ev.fx, ev.fy, ev.duration, ev.height)
+        events.append((t, "hw_sim", r.message))
+    elif isinstance(ev, Mode):
+        ok, msg = stack.request_mode(ev.mode)
+        events.append((t, "set_mode", f"{ev.mode}: {'ok' if ok else 'refused'}: {msg}"))
+    elif isinstance(ev, CmdVel):
+        stack.set_cmd_vel(ev.vx, ev.vy)
+    elif isinstance(ev, Heading):
+        stack.set_heading(ev.yaw)
+    elif isinstance(ev, Follow):
+        stack.follow(ev.reference, 0, ev.arms)
+    elif isinstance(ev, Arms):
+        stack.set_arm_trajectory(ev.trajectory)
+    elif isinstance(ev, Reset):
+        r = sim.reset(ev.x, ev.y, ev.yaw, ev.roll, ev.pitch, ev.legs_down)
+        if r.accepted:
+            reset[0] = sim.stamp_ns
+        events.append((t, "hw_sim/reset", r.message))
+    elif isinstance(ev, Call):
+        ev.fn(sim, stack)
+    else:
+        raise TypeError(f"unknown closed-loop event {ev!r}")
+
+
+def simulate(duration: float, *, sim: Simulator | None = None, stack: ControlStack | None = None,
+             model: str = "ballbot_3d", rate: float = 200.0, seed: int = 0, noise: bool = True,
+             friction: bool = True, legs_down: bool = False,
+             hw_overrides: Mapping[str, Any] | None = None,
+             controller_overrides: Mapping[str, Mapping[str, Any]] | None = None,
+             events: Sequence[tuple[float, Any]] = (), stop_when_fallen: bool = True,
+             record_physics: bool = False) -> Log:
+    """Run the closed loop for ``duration`` s of simulated time (module doc).
+
+    ``sim`` / ``stack``: bring your own (then ``model`` ... ``legs_down`` and the
+    overrides are not used); else they are made from the configs: the robot starts at
+    the origin of the map frame, balancing (``legs_down`` False) or resting.
+    ``events``: (t, event) pairs, applied before the tick at or after t.
+    ``record_physics``: also log the ball motion at every physics step (``Log.physics``).
+    """
+    if sim is None:
+        sim = make_simulator(model, rate, seed, noise, friction, legs_down, overrides=hw_overrides)
+    if stack is None:
+        overrides = {k: dict(v) for k, v in (controller_overrides or {}).items()}
+        if not friction:            # nothing to compensate on a frictionless model
+            overrides.setdefault("balance_controller", {}).update(
+                {"friction_viscous": 0.0, "friction_coulomb": 0.0})
+        stack = ControlStack.load(sim.config.model, sim.control_rate, overrides)
+    pending = sorted(((float(t), i, ev) for i, (t, ev) in enumerate(events)), key=lambda e: e[:2])
+    rec = _Recorder(sim.has_arms)
+    log_events: list = []
+    reset = [0]                          # stamp of the first tick after the latest reset
+    phys = {"t": [], "position": [], "velocity": [], "acceleration": []} if record_physics else None
+    t0 = sim.time
+    n = int(round(duration * sim.control_rate))
+    m = sim.measurement
+    for _ in range(n + 1):
+        t = sim.time - t0
+        while pending and pending[0][0] <= t + 1e-9:
+            _apply_event(pending.pop(0)[2], sim, stack, t, log_events, reset)
+            m = sim.measurement
+        c = stack.step(sensors_of(m, sim, reset[0]))
+        log_events.extend((t, node, e) for node, e in stack.events)
+        rec.add(m, sim, c)
+        if stop_when_fallen and sim.status == "fallen":
+            break
+        apply_commands(sim, c)
+        if record_physics:
+            _physics_period(sim, phys)
+        else:
+            m = sim.step_control()
+            continue
+        m = sim.measure()
+    physics = {k: np.asarray(v) for k, v in phys.items()} if phys else {}
+    return rec.log(log_events, physics)
+
+
+def _physics_period(sim: Simulator, phys: dict) -> None:
+    """One control period physics step by physics step, logging the ball's motion."""
+    for _ in range(sim.substeps):
+        sim.step_physics()
+        b = sim.ball_motion()
+        phys["t"].append(sim.time)
+        phys["position"].append(b[0])
+        phys["velocity"].append(b[1])
+        phys["acceleration"].append(b[2])
+
+
+# ------------------------------------------------------------------------------ policies
+@dataclass
+class PolicyRun:
+    """One closed-loop run of a motion policy (policy frame)."""
+    t: np.ndarray               # (M,) s from the policy's start, control rate
+    z: np.ndarray               # (M, 4) true (x, y, x', y'), m and m/s
+    lean: np.ndarray            # (M,) body lean from vertical, rad
+    body_angles: np.ndarray     # (M, 2) true [roll, pitch], rad
+    fallen: bool
+
+
+def reference_of(policy) -> Reference:
+    """The outer loop's reference for a ``ballbot_planner.policy.Policy`` (or any object
+    with the same sampled fields)."""
+    return Reference(np.asarray(policy.t, float), policy.position, policy.velocity,
+                     policy.acceleration, policy.body_angles, policy.body_rates,
+                     policy.body_accels)
+
+
+def _policy_setup(start_state, seed: int, noise: bool, rate: float):
+    x, y, vx, vy = (float(v) for v in start_state)
+    sim = make_simulator("ballbot_3d", rate, seed, noise)
+    result = sim.reset(x, y, 0.0, 0.0, 0.0, False, vx, vy)
+    if not result.accepted:
+        raise ValueError(result.message)
+    stack = ControlStack.load("ballbot_3d", rate)
+    ok, msg = stack.request_mode("navigate")
+    if not ok:
+        raise RuntimeError(f"navigate refused at the start of a policy run: {msg}")
+    return sim, stack
+
+
+def simulate_policies(policies: Sequence, start_offset, seed: int, noise: bool = True,
+                      rate: float = 200.0) -> PolicyRun:
+    """Run motion policies back to back (each placed where the previous one ends, as
+    ``Placement`` objects or policies already in one frame) from sigma_1(0) plus
+    ``start_offset`` (dx, dy, dvx, dvy). The references are joined into one and tracked
+    by the outer loop from t = 0."""
+    refs = [reference_of(p) for p in policies]
+    t, parts = 0.0, []
+    for i, r in enumerate(refs):
+        keep = slice(0 if i == 0 else 1, None)      # a junction sample once
+        parts.append((r.t[keep] + t, r))
+        t += r.duration
+    cat = lambda name: np.concatenate([getattr(r, name)[0 if i == 0 else 1:] for i, (_, r) in enumerate(parts)])
+    ref = Reference(np.concatenate([tt for tt, _ in parts]), cat("position"), cat("velocity"),
+                    cat("acceleration"), cat("body_angles"), cat("body_rates"), cat("body_accels"))
+    start = np.concatenate([ref.position[0], ref.velocity[0]]) + np.asarray(start_offset, float)
+    sim, stack = _policy_setup(start, seed, noise, rate)
+    # odom starts where the robot starts: the reference in odom is shifted by that
+    stack.follow(Reference(ref.t, ref.position - start[:2], ref.velocity, ref.acceleration,
+                           ref.body_angles, ref.body_rates, ref.body_accels))
+    log = simulate(ref.duration, sim=sim, stack=stack)
+    z = np.stack([log.truth["x"], log.truth["y"], log.truth["vx"], log.truth["vy"]], 1)
+    return PolicyRun(log.t - log.t[0], z, log.lean(),
+                     np.stack([log.truth["roll"], log.truth["pitch"]], 1), log.fallen)
+
+
+def simulate_policy(policy, start_offset, seed: int, noise: bool = True) -> PolicyRun:
+    """One policy from sigma(0) + ``start_offset`` (dx, dy, dvx, dvy in its frame): the
+    robot starts balancing upright there, tracking the policy's reference from t = 0
+    for its duration (``ballbot_planner``'s verification calls this)."""
+    return simulate_policies([policy], start_offset, seed, noise)

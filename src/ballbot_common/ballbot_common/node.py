@@ -1,0 +1,253 @@
+"""``BallbotNode``: the base class of every ballbot node (rclpy).
+
+What it adds to ``rclpy.node.Node``:
+
+* ``declare_config(package, descriptions, validators, dynamic)``: every parameter of
+  the node's ``config/<node>.yaml`` declared with its description, read-only unless
+  named in ``dynamic``, numeric ranges declared (``node_params``).
+* Publishers that count what they publish (``publication_counts``; the recording tests
+  compare them with a bag) and, while a recording runs (``BALLBOT_WAIT_FOR_SUBSCRIBER``
+  names the recorder node), whose first publish waits until the recorder subscribes:
+  DDS drops what is published before a subscription has matched.
+* In-process delivery between the nodes of one process (below).
+
+In-process delivery. rclpy (unlike rclcpp) sends every message through DDS even between
+nodes of one process: serialized, handed to the middleware, taken and deserialized
+again, one executor wake-up per hop. Nodes composed in one process (the real-time
+layout: hw_sim and the controllers) instead hand each other the message object: a
+``publish`` calls the callbacks of the process's subscriptions to that topic at once,
+in the order they were created, before it returns. So when hw_sim publishes a tick's
+sensors, the estimator, the controllers and their commands back to hw_sim all run
+inside that publish, in data-flow order; the period's chain needs no scheduling, is
+the same on any machine, and computes what ``ballbot_control.stack.ControlStack``
+computes. The message also goes through DDS when someone outside the process listens
+(a recorder, ``ros2 topic echo``, another process), and always on a transient-local
+topic (late joiners need DDS's history); the process's own subscriptions then ignore
+that DDS copy. A topic that also has a publisher outside the process goes through DDS
+only, so every subscription gets each message exactly once. Rules, as in rclcpp:
+callbacks treat received messages as read-only, and a publisher does not modify a
+message after publishing it. QoS: a best-effort publisher does not reach a reliable
+subscription, a volatile one not a transient-local one (as in DDS). Subscriptions with
+``raw`` or message-info callbacks take DDS messages only.
+"""
+from __future__ import annotations
+
+import inspect
+import os
+import threading
+import time
+import weakref
+from typing import Any, Callable
+
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
+
+from .node_params import declare_from_config
+
+__all__ = ["BallbotNode", "publication_counts", "LocalTopics", "WAIT_ENV"]
+
+WAIT_ENV = "BALLBOT_WAIT_FOR_SUBSCRIBER"
+WAIT_TIMEOUT = 20.0                  # s the first publish waits for the recorder
+FOREIGN_CHECK_PERIOD = 0.5           # s between graph queries for outside publishers
+_REGISTRIES: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
+
+
+def _hidden(topic: str) -> bool:
+    return any(part.startswith("_") for part in topic.split("/") if part)
+
+
+class _LocalSub:
+    __slots__ = ("callback", "msg_type", "reliable", "transient_local")
+
+    def __init__(self, callback, msg_type, qos):
+        self.callback = callback
+        self.msg_type = msg_type
+        self.reliable = qos.reliability == ReliabilityPolicy.RELIABLE
+        self.transient_local = qos.durability == DurabilityPolicy.TRANSIENT_LOCAL
+
+
+class LocalTopics:
+    """The publishers and subscriptions of one rclpy context's nodes, by topic."""
+
+    def __init__(self):
+        self.lock = threading.Lock()
+        self.subs: dict[str, list[_LocalSub]] = {}
+        self.publishers: dict[str, int] = {}
+        self._foreign: dict[str, tuple[float, bool]] = {}
+        self.delivered = 0                   # messages handed over in-process
+
+    @classmethod
+    def of(cls, context) -> "LocalTopics":
+        topics = _REGISTRIES.get(context)
+        if topics is None:
+            topics = _REGISTRIES[context] = cls()
+        return topics
+
+    def add_subscription(self, topic: str, entry: _LocalSub) -> None:
+        with self.lock:
+            self.subs.setdefault(topic, []).append(entry)
+
+    def remove_subscription(self, topic: str, callback) -> None:
+        with self.lock:
+            self.subs[topic] = [e for e in self.subs.get(topic, []) if e.callback is not callback]
+
+    def add_publisher(self, topic: str, delta: int = 1) -> None:
+        with self.lock:
+            self.publishers[topic] = self.publishers.get(topic, 0) + delta
+
+    def receivers(self, topic: str, msg_type, reliable: bool, latched: bool) -> list:
+        return [e for e in self.subs.get(topic, ()) if e.msg_type is msg_type
+                and (reliable or not e.reliable) and (latched or not e.transient_local)]
+
+    def foreign_publishers(self, node, topic: str) -> bool:
+        """Whether ``topic`` has a publisher outside this process (a cached graph query)."""
+        now = time.monotonic()
+        checked = self._foreign.get(topic)
+        if checked is None or now - checked[0] > FOREIGN_CHECK_PERIOD:
+            foreign = node.count_publishers(topic) > self.publishers.get(topic, 0)
+            checked = self._foreign[topic] = (now, foreign)
+        return checked[1]
+
+    def is_local_copy(self, node, topic: str) -> bool:
+        """A DDS message on ``topic`` that this process's subscriptions already got
+        in-process: the topic's publishers are all here."""
+        return self.publishers.get(topic, 0) > 0 and not self.foreign_publishers(node, topic)
+
+
+class _Publisher:
+    """An rclpy publisher that counts, waits for a recorder, and delivers in-process."""
+
+    def __init__(self, node: "BallbotNode", pub):
+        self._pub = pub
+        self._node = node
+        self.topic = pub.topic_name
+        self.msg_type = pub.msg_type
+        qos = pub.qos_profile
+        self.reliable = qos.reliability == ReliabilityPolicy.RELIABLE
+        self.latched = qos.durability == DurabilityPolicy.TRANSIENT_LOCAL
+        self.count = 0
+        recorder = os.environ.get(WAIT_ENV, "")
+        self._wait_for = recorder if recorder and not _hidden(self.topic) else ""
+
+    def __getattr__(self, name):             # the rclpy Publisher's other methods
+        return getattr(self._pub, name)
+
+    @property
+    def handle(self):
+        return self._pub
+
+    def has_audience(self) -> bool:
+        """Whether a publish can reach anyone (a per-tick message nobody takes is
+        skipped by the node): a subscriber anywhere, or a recording under way."""
+        return (bool(self._wait_for) or self._pub.get_subscription_count() > 0
+                or bool(self._node.local_topics.subs.get(self.topic)))
+
+    def publish(self, msg) -> None:
+        if self._wait_for:
+            wait_for_subscriber(self._node, self.topic, self._wait_for)
+            self._wait_for = ""
+        topics = self._node.local_topics
+        local = topics.receivers(self.topic, self.msg_type, self.reliable, self.latched)
+        if local and topics.foreign_publishers(self._node, self.topic):
+            local = []                        # every subscription takes it from DDS
+        if not local or self.latched or self._pub.get_subscription_count() > len(local):
+            self._pub.publish(msg)            # someone outside the process (or history)
+        self.count += 1
+        if local:
+            topics.delivered += 1
+            for entry in local:
+                entry.callback(msg)
+
+
+def wait_for_subscriber(node, topic: str, subscriber: str, timeout: float = WAIT_TIMEOUT) -> bool:
+    """Until node ``subscriber`` subscribes ``topic`` (then our writer has matched it);
+    False after ``timeout`` s (a warning), or at once once a stop was requested."""
+    deadline = time.monotonic() + timeout
+    while True:
+        if any(info.node_name == subscriber for info in node.get_subscriptions_info_by_topic(topic)):
+            return True
+        if getattr(getattr(node, "executor", None), "stop_requested", False):
+            return False
+        if time.monotonic() > deadline:
+            node.get_logger().warning(f"no subscription of {subscriber} on {topic} after "
+                                      f"{timeout:g} s; publishing anyway")
+            return False
+        time.sleep(0.01)
+
+
+class BallbotNode(Node):
+    """rclpy Node with YAML parameters, counted publishers and in-process delivery."""
+
+    def __init__(self, node_name: str, **kwargs):
+        self._ballbot_ready = False          # rclpy's own entities (made in __init__) stay plain
+        super().__init__(node_name, **kwargs)
+        self.local_topics = LocalTopics.of(self.context)
+        self.counted: list[_Publisher] = []
+        self._ballbot_ready = True
+
+    # -- parameters ------------------------------------------------------------------
+    def declare_config(self, package: str, descriptions: dict[str, str],
+                       validators: dict | None = None,
+                       dynamic: dict[str, Callable[[Any], None]] | None = None) -> dict:
+        """Declare ``config/<node>.yaml``'s parameters (``node_params``); their values."""
+        return declare_from_config(self, package, descriptions, validators, dynamic=dynamic)
+
+    # -- publishers and subscriptions -----------------------------------------------
+    def create_publisher(self, msg_type, topic, qos_profile, **kwargs):
+        pub = super().create_publisher(msg_type, topic, qos_profile, **kwargs)
+        if not self._ballbot_ready:
+            return pub
+        wrapped = _Publisher(self, pub)
+        self.counted.append(wrapped)
+        self.local_topics.add_publisher(wrapped.topic)
+        return wrapped
+
+    def destroy_publisher(self, publisher) -> bool:
+        if isinstance(publisher, _Publisher):
+            self.local_topics.add_publisher(publisher.topic, -1)
+            self.counted = [p for p in self.counted if p is not publisher]
+            publisher = publisher.handle
+        return super().destroy_publisher(publisher)
+
+    def create_subscription(self, msg_type, topic, callback, qos_profile, *, raw=False, **kwargs):
+        plain = (self._ballbot_ready and not raw
+                 and len(inspect.signature(callback).parameters) == 1)
+        if not plain:
+            return super().create_subscription(msg_type, topic, callback, qos_profile, raw=raw, **kwargs)
+        topics = self.local_topics
+        name_holder = []
+
+        def from_dds(msg):
+            if topics.is_local_copy(self, name_holder[0]):
+                return                          # delivered in-process already
+            callback(msg)
+
+        sub = super().create_subscription(msg_type, topic, from_dds, qos_profile, **kwargs)
+        name_holder.append(sub.topic_name)
+        topics.add_subscription(sub.topic_name, _LocalSub(callback, msg_type, sub.qos_profile))
+        sub._ballbot_local_callback = callback
+        return sub
+
+    def destroy_subscription(self, subscription) -> bool:
+        callback = getattr(subscription, "_ballbot_local_callback", None)
+        if callback is not None:
+            self.local_topics.remove_subscription(subscription.topic_name, callback)
+        return super().destroy_subscription(subscription)
+
+    def destroy_node(self):
+        for sub in list(self.subscriptions):
+            callback = getattr(sub, "_ballbot_local_callback", None)
+            if callback is not None:
+                self.local_topics.remove_subscription(sub.topic_name, callback)
+        for pub in self.counted:
+            self.local_topics.add_publisher(pub.topic, -1)
+        self.counted = []
+        return super().destroy_node()
+
+
+def publication_counts(node) -> dict[str, int]:
+    """{resolved topic: publish() calls} of a BallbotNode's publishers."""
+    out: dict[str, int] = {}
+    for pub in getattr(node, "counted", []):
+        out[pub.topic] = out.get(pub.topic, 0) + pub.count
+    return out

@@ -1,0 +1,159 @@
+"""The simulator's typed configuration (ROS-free), built from config/hw_sim.yaml.
+
+``sim_config(overrides)`` reads the ``hw_sim`` defaults through the one loader
+(``ballbot_dynamics.config``) and applies overrides given by their parameter names
+(``{"control_rate": 500, "imu.gyro_noise": 0.0}``); ``SimConfig.from_params`` builds
+the same from the values a ROS node declared. The robot's geometry (legs, sensor
+mounts) is not here: it is the robot description's (``ballbot_dynamics.robot``).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Mapping
+
+from ballbot_dynamics.config import ParameterError, build, node_defaults
+
+from .laser import LaserConfig
+from .sensors import ImuConfig
+
+__all__ = ["SimConfig", "InitialState", "DriveConfig", "YawDriveConfig", "LegDriveConfig",
+           "ArmJointConfig", "SafetyConfig", "DisturbanceLimits", "EncoderConfig",
+           "sim_config", "MODELS"]
+
+PACKAGE = "ballbot_hw_sim"
+MODELS = ("ballbot_3d", "ballbot_3d_arms")
+
+
+@dataclass(frozen=True)
+class InitialState:
+    """The pose at start-up and after a default reset (map frame)."""
+    x: float                    # m, ball centre
+    y: float                    # m
+    yaw: float                  # rad, heading of the drive unit and the body
+    roll: float                 # rad, body
+    pitch: float                # rad, body (positive leans toward +x)
+    legs_down: bool             # at rest on the legs (else balancing, legs up)
+
+
+@dataclass(frozen=True)
+class DriveConfig:
+    max_current: float          # A, per roller motor amplifier
+    body_reaction: bool         # apply the drive's second-order body-row reaction
+
+
+@dataclass(frozen=True)
+class YawDriveConfig:
+    max_torque: float           # N m
+    viscous: float              # N m s/rad, bearing
+    coulomb: float              # N m
+    smoothing: float            # rad/s, tanh width of the Coulomb term
+
+
+@dataclass(frozen=True)
+class LegDriveConfig:
+    max_speed: float            # m/s, screw speed limit
+    stall_force: float          # N, an extending screw stalls at this hoof force
+    stiffness: float            # N/m, hoof/floor contact spring
+    damping: float              # N s/m
+    switch_travel: float        # m, a hoof switch closes within this of the floor
+    deploy_speed: float         # m/s, extension speed when the watchdog deploys the legs
+
+
+@dataclass(frozen=True)
+class ArmJointConfig:
+    lower: tuple                # rad, arm_left_1, arm_left_2, arm_right_1, arm_right_2
+    upper: tuple                # rad
+    max_torque: float           # N m per joint
+    limit_stiffness: float      # N m/rad, joint-limit stop
+    limit_damping: float        # N m s/rad
+
+
+@dataclass(frozen=True)
+class SafetyConfig:
+    watchdog_timeout: float     # s (simulated) without a ball command: motors off, legs down
+    fall_angle: float           # rad, lean at which the robot has fallen (latched)
+
+
+@dataclass(frozen=True)
+class DisturbanceLimits:
+    max_force: float            # N
+    max_duration: float         # s
+    max_height: float           # m above the ball centre
+
+
+@dataclass(frozen=True)
+class EncoderConfig:
+    ball_resolution: float      # rad
+    yaw_resolution: float       # rad
+    leg_resolution: float       # m
+    arm_resolution: float       # rad
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    model: str                  # ballbot_3d | ballbot_3d_arms
+    map: str                    # map name or YAML path ("" : none)
+    seed: int                   # noise seed
+    physics_rate: int           # Hz, fixed-step RK4
+    control_rate: float         # Hz, sensors and command periods (a whole number)
+    friction: bool              # ball friction D_c, D_v
+    coulomb_smoothing: float    # rad/s, tanh width of the Coulomb sign
+    initial: InitialState
+    drive: DriveConfig
+    yaw: YawDriveConfig
+    legs: LegDriveConfig
+    arms: ArmJointConfig
+    safety: SafetyConfig
+    disturbance: DisturbanceLimits
+    imu: ImuConfig
+    encoders: EncoderConfig
+    laser: LaserConfig
+
+    def __post_init__(self):
+        self.check()
+
+    def check(self) -> None:
+        """ParameterError naming the first inconsistent value."""
+        def fail(name, why):
+            raise ParameterError(f"hw_sim parameter '{name}': {why}")
+        if self.model not in MODELS:
+            fail("model", f"must be one of {MODELS}, got {self.model!r}")
+        if self.physics_rate <= 0 or 1_000_000_000 % self.physics_rate:
+            fail("physics_rate", "must be > 0 and divide 1e9 (integer-nanosecond steps)")
+        if (self.control_rate <= 0 or self.control_rate != int(self.control_rate)
+                or self.physics_rate % int(self.control_rate)):
+            fail("control_rate", "must be a whole number > 0 dividing physics_rate")
+        ratio = self.control_rate / self.laser.rate if self.laser.rate > 0 else 0.0
+        if self.laser.rate <= 0 or abs(ratio - round(ratio)) > 1e-9:
+            fail("laser.rate", "must be > 0 and divide control_rate")
+        if self.laser.angle_max <= self.laser.angle_min:
+            fail("laser.angle_max", "must exceed laser.angle_min")
+        if not 0 < self.safety.fall_angle < math.pi / 2:
+            fail("safety.fall_angle", "must be in (0, pi/2)")
+        for name in ("arms.lower", "arms.upper", "imu.orientation_bias", "imu.gyro_bias",
+                     "imu.accel_bias"):
+            group, key = name.split(".")
+            n = 4 if group == "arms" else 3
+            if len(getattr(getattr(self, group), key)) != n:
+                fail(name, f"must have {n} entries")
+
+    @classmethod
+    def from_params(cls, params: Mapping[str, Any]) -> "SimConfig":
+        """From flat hw_sim parameter values (dotted names); others are ignored."""
+        return build(cls, params, where="hw_sim parameters")
+
+    @property
+    def period_s(self) -> float:
+        return 1.0 / self.control_rate
+
+
+def sim_config(overrides: Mapping[str, Any] | None = None) -> SimConfig:
+    """config/hw_sim.yaml's ``hw_sim`` defaults with ``overrides`` (parameter names;
+    an unknown name is an error)."""
+    values = node_defaults(PACKAGE, "hw_sim")
+    for key, value in (overrides or {}).items():
+        if key not in values:
+            raise KeyError(f"unknown hw_sim parameter {key!r}")
+        values[key] = value
+    return SimConfig.from_params(values)
