@@ -1,14 +1,17 @@
-"""The "done when" scenarios of issue 5, measured through the real node graph in lockstep.
+"""The control scenarios (balance, push, velocity, yaw, transitions, arms, intent).
 
-hw_sim (seeded IMU noise on, friction on, lockstep) + state_estimator +
-balance_controller + outer_loop + yaw_controller + leg_controller (+ arm_controller)
-as processes (ballbot_bringup.graph_run.GraphRun); every number below is computed from
-hw_sim's ground truth (``ground_truth/state``), never from the controllers' estimate.
+By default in the one-process closed loop (``ballbot_bringup.closed_loop``: the
+simulator with seeded IMU noise and friction, and the control stack, bitwise
+deterministic); with ``--graph LAYOUT`` the same scenario code runs through the node
+graph as processes in lockstep (``ballbot_bringup.graph_run.GraphRun``; LAYOUT is the
+launch option compose: all, true or false). Every number is computed from the
+simulator's ground truth, never from the controllers' estimate.
 
-    ./ballbot exec -- python bench/control_scenarios.py [SCENARIO ...] [--rate HZ] [--quick]
+    ./ballbot exec -- python bench/control_scenarios.py [SCENARIO ...] [--rate HZ] [--quick] [--graph LAYOUT]
 
 Scenarios: balance, push, velocity, yaw, transitions, arms, intent (default: all).
-Prints one line per figure and writes bench/results/control_scenarios.json.
+Prints one line per figure and writes bench/results/control_scenarios.json (key
+``NAME@RATEHz`` for the closed loop, ``NAME@RATEHz.graph_LAYOUT`` for the graph).
 """
 from __future__ import annotations
 
@@ -21,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ballbot_bringup.graph_run import GraphRun
+from ballbot_bringup.closed_loop import ClosedLoopRun
 
 ROOT = Path(__file__).resolve().parent.parent
 LOGS = ROOT / "out" / "control_scenarios"
@@ -41,8 +44,16 @@ def _window(g, t0=-math.inf, t1=math.inf, source="truth"):
     return a
 
 
+#: the driver of a run: the closed loop, or (--graph LAYOUT) GraphRun in that layout
+DRIVER = {"graph": None}
+
+
 def _run(name, **kw):
-    return GraphRun(log_dir=LOGS / name, **kw)
+    layout = DRIVER["graph"]
+    if layout is None:
+        return ClosedLoopRun(**kw)
+    from ballbot_bringup.graph_run import GraphRun
+    return GraphRun(log_dir=LOGS / name, compose=layout, **kw)
 
 
 def balance(rate=200.0, duration=60.0, transient=5.0):
@@ -231,8 +242,7 @@ def _min_jerk(t, T):
 
 
 def arms(rate=200.0):
-    from builtin_interfaces.msg import Duration
-    from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+    from ballbot_control.parts import ArmTrajectory
 
     joints = ["arm_left_1", "arm_right_1"]
     T = 1.0                              # 0 -> 90 deg in 1 s, back in 1 s
@@ -247,20 +257,12 @@ def arms(rate=200.0):
         g.advance(2.0)
         a0 = _window(g, 1.5, 2.0)
         x0, y0 = a0["x"].mean(), a0["y"].mean()
-        msg = JointTrajectory()
-        msg.joint_names = joints
         times = np.arange(0.0, 2 * T + 1e-9, 0.02)
-        for tau in times:
-            pt = JointTrajectoryPoint()
-            q = float(desired(tau))
-            dq = float((desired(tau + 1e-4) - desired(tau - 1e-4)) / 2e-4) if 0 < tau < 2 * T else 0.0
-            pt.positions = [q, q]
-            pt.velocities = [dq, dq]
-            pt.time_from_start = Duration(sec=int(tau), nanosec=int(round((tau % 1) * 1e9)))
-            msg.points.append(pt)
-        msg.header.stamp.sec = 3
-        msg.header.stamp.nanosec = 0
-        g.arm_trajectory(msg)
+        q = np.array([float(desired(tau)) for tau in times])
+        dq = np.array([float((desired(tau + 1e-4) - desired(tau - 1e-4)) / 2e-4)
+                       if 0 < tau < 2 * T else 0.0 for tau in times])
+        g.arm_trajectory(ArmTrajectory(joints, times, np.stack([q, q], 1), np.stack([dq, dq], 1),
+                                       start_ns=3_000_000_000))
         g.advance(9.0)
         a = _window(g, 3.0, 9.0)
         q_des = desired(a["t"] - 3.0)
@@ -269,11 +271,6 @@ def arms(rate=200.0):
                 "max_ball_distance_m": float(np.hypot(a["x"] - x0, a["y"] - y0).max()),
                 "peak_lean_deg": float(lean_deg(a).max()),
                 "fallen": g.latest_status == "fallen"}
-
-
-def _station(g):
-    d = g.rec.diagnostics.get("outer_loop", {})
-    return float(d.get("station_x", "nan")), float(d.get("station_y", "nan"))
 
 
 def intent(rate=200.0, soft=20.0, hard=80.0):
@@ -285,8 +282,7 @@ def intent(rate=200.0, soft=20.0, hard=80.0):
         for label, force, t in (("soft", soft, 5.0), ("hard", hard, None)):
             t = t if t is not None else g.now() + 0.5
             g.advance(t)
-            time.sleep(1.2)                                  # a fresh outer_loop diagnostics
-            s0 = _station(g)
+            s0 = g.station()
             a0 = _window(g, t - 0.5, t)
             if not len(a0["x"]):
                 raise RuntimeError(f"no ground truth observed in [{t - 0.5}, {t}] s")
@@ -294,14 +290,12 @@ def intent(rate=200.0, soft=20.0, hard=80.0):
             g.push(0.0, force, 0.2)
             tp = g.now()
             g.advance(tp + 7.0)
-            time.sleep(1.2)
-            s1 = _station(g)
+            s1 = g.station()
             a = _window(g, tp + 6.5, tp + 7.0)
             p1 = (a["x"].mean(), a["y"].mean())
             out[label] = {"force_N": force, "station_before": s0, "station_after": s1,
                           "station_moved_m": float(math.hypot(s1[0] - s0[0], s1[1] - s0[1])),
-                          "ball_moved_m": float(math.hypot(p1[0] - p0[0], p1[1] - p0[1])),
-                          "pushes_detected": g.rec.diagnostics.get("outer_loop", {}).get("pushes_detected")}
+                          "ball_moved_m": float(math.hypot(p1[0] - p0[0], p1[1] - p0[1]))}
         out["fallen"] = g.latest_status == "fallen"
     return out
 
@@ -317,7 +311,10 @@ def main(argv=None) -> int:
     ap.add_argument("scenarios", nargs="*", help=f"any of {', '.join(SCENARIOS)}")
     ap.add_argument("--rate", type=float, default=200.0)
     ap.add_argument("--quick", action="store_true", help="shorter runs (balance 10 s, 2 cycles)")
+    ap.add_argument("--graph", metavar="LAYOUT", choices=("all", "true", "false"),
+                    help="run through the node graph (processes, lockstep) in this layout")
     args = ap.parse_args(argv)
+    DRIVER["graph"] = args.graph
     names = args.scenarios or list(SCENARIOS)
     unknown = [n for n in names if n not in SCENARIOS]
     if unknown:
@@ -339,7 +336,8 @@ def main(argv=None) -> int:
     out = ROOT / "bench" / "results" / "control_scenarios.json"
     out.parent.mkdir(parents=True, exist_ok=True)
     previous = json.loads(out.read_text()) if out.exists() else {}
-    previous.update({f"{k}@{int(args.rate)}Hz": v for k, v in results.items()})
+    suffix = f".graph_{args.graph}" if args.graph else ""
+    previous.update({f"{k}@{int(args.rate)}Hz{suffix}": v for k, v in results.items()})
     out.write_text(json.dumps(previous, indent=2, default=float) + "\n")
     print(f"wrote {out.relative_to(ROOT)}")
     return 0

@@ -11,7 +11,7 @@ graceful (1.4), ROS-free: a 2 m straight motion in T = 5 s, (a) trapezoidal velo
 (b)), (b) the rest-to-rest nonic (C^4). Both go through the same pipeline: ShapePlanner
 (ballbot_3d) -> OuterLoop trajectory law (planned shape + PD compensation) ->
 BalanceController, with the StateEstimator on the simulated sensors, on the nonlinear
-hw_sim Simulator core (``ballbot_planner.experiments.closed_loop``). For the trapezoid
+hw_sim Simulator core (``ballbot_bringup.experiments.closed_loop``). For the trapezoid
 the planner sees a' = a'' = 0 between the switches, so its planned lean steps with the
 acceleration: that is what "tracking a discontinuous acceleration profile through the
 controller" means for this architecture. Peak jerk: third derivative of the true ball
@@ -62,7 +62,7 @@ def _plt():
 # ============================================================================ 1.4
 def graceful(distance=2.0, duration=5.0, t_start=0.5, settle=1.5):
     from ballbot_dynamics import load_model
-    from ballbot_planner import experiments as ex
+    from ballbot_bringup import experiments as ex
     from ballbot_planner.shape_planner import ShapePlanner
     from ballbot_planner.trajectories import Nonic
 
@@ -284,7 +284,7 @@ class Experiment:
         self.g.advance(self.t0 + self.ref["t"][-1] + self.settle)
 
     def measure(self, p_start):
-        from ballbot_planner import experiments as ex
+        from ballbot_bringup import experiments as ex
         g = self.g
         a = g.rec.arrays(self.t0 - 0.5)
         t = a["t"]
@@ -452,7 +452,7 @@ def fifty_fifty(T=8.0):
 def waving():
     """4.3.4: asymmetric arm constraint trajectories (four goal configurations), body
     plans to keep the ball at its start (desired motion: rest)."""
-    from ballbot_planner import experiments as ex_
+    from ballbot_bringup import experiments as ex_
 
     goals = np.radians([[0, 0, 0, 0], [60, 30, -20, 0], [-30, 0, 70, -40], [45, 60, 20, 10],
                         [0, 0, 0, 0]])
@@ -476,7 +476,7 @@ def waving():
 
 def carrying(T_move=6.0, t_arm=2.0):
     """4.3.4: both arms 0 -> 90 deg forward, hold while moving 2 m, back to 0."""
-    from ballbot_planner import experiments as ex_
+    from ballbot_bringup import experiments as ex_
 
     t_hold0 = t_arm + 0.5
     T = t_hold0 + T_move + t_arm + 0.5

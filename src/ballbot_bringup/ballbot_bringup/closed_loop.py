@@ -28,7 +28,7 @@ from ballbot_control.stack import Commands, ControlStack
 from ballbot_hw_sim.sim_config import sim_config
 from ballbot_hw_sim.simulator import Measurement, Simulator
 
-__all__ = ["simulate", "Log", "Push", "Mode", "CmdVel", "Heading", "Follow", "Arms", "Reset",
+__all__ = ["simulate", "ClosedLoop", "make_stack", "Log", "Push", "Mode", "CmdVel", "Heading", "Follow", "Arms", "Reset",
            "Call", "sensors_of", "simulate_policy", "simulate_policies", "PolicyRun",
            "reference_of", "make_simulator"]
 
@@ -243,6 +243,65 @@ def _apply_event(ev, sim: Simulator, stack: ControlStack, t: float, events: list
         raise TypeError(f"unknown closed-loop event {ev!r}")
 
 
+class ClosedLoop:
+    """The loop, stepped period by period: ``run_until(t)`` advances to simulated time
+    t (s since the start), ``apply(event)`` acts now; ``log()`` returns what ran."""
+
+    def __init__(self, sim: Simulator, stack: ControlStack, stop_when_fallen: bool = True,
+                 record_physics: bool = False):
+        self.sim, self.stack = sim, stack
+        self.stop_when_fallen = stop_when_fallen
+        self.rec = _Recorder(sim.has_arms)
+        self.events: list = []
+        self.reset_ns = [0]              # stamp of the first tick after the latest reset
+        self.phys = {"t": [], "position": [], "velocity": [], "acceleration": []} \
+            if record_physics else None
+        self.t0 = sim.time
+        self.measurement = sim.measurement
+        self.stopped = False
+
+    @property
+    def t(self) -> float:
+        """Simulated time (s) of the tick about to run."""
+        return self.sim.time - self.t0
+
+    def apply(self, event) -> None:
+        _apply_event(event, self.sim, self.stack, self.t, self.events, self.reset_ns)
+        self.measurement = self.sim.measurement
+
+    def step(self) -> bool:
+        """One control period; False once the run stopped (fallen)."""
+        if self.stopped:
+            return False
+        sim, m = self.sim, self.measurement
+        c = self.stack.step(sensors_of(m, sim, self.reset_ns[0]))
+        self.events.extend((self.t, node, e) for node, e in self.stack.events)
+        self.rec.add(m, sim, c)
+        if self.stop_when_fallen and sim.status == "fallen":
+            self.stopped = True
+            return False
+        apply_commands(sim, c)
+        if self.phys is not None:
+            _physics_period(sim, self.phys)
+            self.measurement = sim.measure()
+        else:
+            self.measurement = sim.step_control()
+        return True
+
+    def run_until(self, t: float, events: Sequence[tuple[float, Any]] = ()) -> None:
+        """Run the ticks with simulated time <= t; ``events`` apply at their times."""
+        pending = sorted(((float(te), i, ev) for i, (te, ev) in enumerate(events)),
+                         key=lambda e: e[:2])
+        while self.t <= t + 1e-9 and not self.stopped:
+            while pending and pending[0][0] <= self.t + 1e-9:
+                self.apply(pending.pop(0)[2])
+            self.step()
+
+    def log(self) -> Log:
+        physics = {k: np.asarray(v) for k, v in self.phys.items()} if self.phys else {}
+        return self.rec.log(self.events, physics)
+
+
 def simulate(duration: float, *, sim: Simulator | None = None, stack: ControlStack | None = None,
              model: str = "ballbot_3d", rate: float = 200.0, seed: int = 0, noise: bool = True,
              friction: bool = True, legs_down: bool = False,
@@ -261,38 +320,21 @@ def simulate(duration: float, *, sim: Simulator | None = None, stack: ControlSta
     if sim is None:
         sim = make_simulator(model, rate, seed, noise, friction, legs_down, overrides=hw_overrides)
     if stack is None:
-        overrides = {k: dict(v) for k, v in (controller_overrides or {}).items()}
-        if not friction:            # nothing to compensate on a frictionless model
-            overrides.setdefault("balance_controller", {}).update(
-                {"friction_viscous": 0.0, "friction_coulomb": 0.0})
-        stack = ControlStack.load(sim.config.model, sim.control_rate, overrides)
-    pending = sorted(((float(t), i, ev) for i, (t, ev) in enumerate(events)), key=lambda e: e[:2])
-    rec = _Recorder(sim.has_arms)
-    log_events: list = []
-    reset = [0]                          # stamp of the first tick after the latest reset
-    phys = {"t": [], "position": [], "velocity": [], "acceleration": []} if record_physics else None
-    t0 = sim.time
-    n = int(round(duration * sim.control_rate))
-    m = sim.measurement
-    for _ in range(n + 1):
-        t = sim.time - t0
-        while pending and pending[0][0] <= t + 1e-9:
-            _apply_event(pending.pop(0)[2], sim, stack, t, log_events, reset)
-            m = sim.measurement
-        c = stack.step(sensors_of(m, sim, reset[0]))
-        log_events.extend((t, node, e) for node, e in stack.events)
-        rec.add(m, sim, c)
-        if stop_when_fallen and sim.status == "fallen":
-            break
-        apply_commands(sim, c)
-        if record_physics:
-            _physics_period(sim, phys)
-        else:
-            m = sim.step_control()
-            continue
-        m = sim.measure()
-    physics = {k: np.asarray(v) for k, v in phys.items()} if phys else {}
-    return rec.log(log_events, physics)
+        stack = make_stack(sim, friction, controller_overrides)
+    loop = ClosedLoop(sim, stack, stop_when_fallen, record_physics)
+    loop.run_until(duration, events)
+    return loop.log()
+
+
+def make_stack(sim: Simulator, friction: bool = True,
+               controller_overrides: Mapping[str, Mapping[str, Any]] | None = None) -> ControlStack:
+    """The control stack for ``sim``'s model and rate from the nodes' configs; without
+    friction nothing is compensated."""
+    overrides = {k: dict(v) for k, v in (controller_overrides or {}).items()}
+    if not friction:
+        overrides.setdefault("balance_controller", {}).update(
+            {"friction_viscous": 0.0, "friction_coulomb": 0.0})
+    return ControlStack.load(sim.config.model, sim.control_rate, overrides)
 
 
 def _physics_period(sim: Simulator, phys: dict) -> None:
@@ -369,3 +411,112 @@ def simulate_policy(policy, start_offset, seed: int, noise: bool = True) -> Poli
     robot starts balancing upright there, tracking the policy's reference from t = 0
     for its duration (``ballbot_planner``'s verification calls this)."""
     return simulate_policies([policy], start_offset, seed, noise)
+
+
+# ------------------------------------------------------------------------------ scenarios
+class _Sample:
+    """One tick of the truth, as GraphRun's observer records it."""
+    __slots__ = ("t", "x", "y", "hoofs")
+
+    def __init__(self, t, x, y, hoofs):
+        self.t, self.x, self.y, self.hoofs = t, x, y, hoofs
+
+
+class _Records:
+    """GraphRun.rec's view of a closed loop's log (t, truth, modes, status)."""
+
+    def __init__(self, loop: ClosedLoop):
+        self.loop = loop
+
+    def arrays(self, t0=-math.inf, t1=math.inf, source="truth") -> dict:
+        rec = self.loop.rec
+        t = np.asarray(rec.t)
+        mask = (t >= t0 - 1e-12) & (t <= t1 + 1e-12)
+        if source == "truth":
+            src = {k: np.asarray(rec.truth[k]) for k in ("x", "y", "vx", "vy", "roll", "pitch")}
+            src["yaw"] = np.asarray(rec.truth["heading"])
+        else:
+            src = {k: np.asarray(rec.est[k]) for k in EST_KEYS}
+        out = {"t": t[mask], **{k: v[mask] for k, v in src.items()}}
+        arms = rec.truth.get("arms")
+        out["arms"] = np.asarray(arms)[mask] if arms else np.zeros((int(mask.sum()), 0))
+        return out
+
+    @property
+    def truth(self) -> list:
+        rec = self.loop.rec
+        return [_Sample(rec.t[i], rec.truth["x"][i], rec.truth["y"][i], rec.truth["hoofs"][i])
+                for i in (0, len(rec.t) - 1)] if rec.t else []
+
+    @property
+    def modes(self) -> list:
+        return _changes(self.loop.rec.t, self.loop.rec.mode)
+
+    @property
+    def status(self) -> list:
+        return _changes(self.loop.rec.t, self.loop.rec.status)
+
+
+def _changes(t, values) -> list:
+    out, last = [], None
+    for ti, v in zip(t, values):
+        if v != last:
+            out.append((ti, v))
+            last = v
+    return out
+
+
+class ClosedLoopRun:
+    """A scenario driver with GraphRun's interface over the one-process closed loop
+    (seeded IMU noise on, friction on): the same scenario code runs either way."""
+
+    def __init__(self, rate: float = 200.0, model: str = "ballbot_3d", legs_down: bool = False,
+                 seed: int = 0, hw_params: dict | None = None, node_params: dict | None = None,
+                 arms: bool = False, log_dir=None):
+        sim = make_simulator(model, rate, seed, True, True, legs_down, overrides=hw_params)
+        self.loop = ClosedLoop(sim, make_stack(sim, True, node_params))
+        self.rec = _Records(self.loop)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        return False
+
+    def wait_started(self) -> None:
+        self.loop.step()
+
+    def advance(self, t: float) -> None:
+        self.loop.run_until(t)
+
+    def now(self) -> float:
+        return self.loop.rec.t[-1] if self.loop.rec.t else 0.0
+
+    @property
+    def latest_status(self) -> str:
+        return self.loop.sim.status
+
+    @property
+    def latest_mode(self) -> str:
+        return self.loop.stack.mode
+
+    def set_mode(self, mode: str):
+        return self.loop.stack.request_mode(mode)
+
+    def push(self, fx: float, fy: float, duration: float = 0.2, height: float = 0.0):
+        r = self.loop.sim.apply_disturbance(fx, fy, duration, height)
+        return r.accepted, r.message
+
+    def cmd_vel(self, vx: float, vy: float) -> None:
+        self.loop.stack.set_cmd_vel(vx, vy)
+
+    def heading(self, yaw: float) -> None:
+        self.loop.stack.set_heading(yaw)
+
+    def arm_trajectory(self, trajectory: ArmTrajectory) -> None:
+        self.loop.stack.set_arm_trajectory(trajectory)
+
+    def station(self) -> tuple[float, float]:
+        """The outer loop's station point (odom, m)."""
+        s = self.loop.stack.outer.loop.station
+        return float(s[0]), float(s[1])

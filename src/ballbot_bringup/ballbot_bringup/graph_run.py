@@ -271,8 +271,30 @@ class GraphRun:
     def heading(self, yaw: float) -> None:
         self.pub_heading.publish(self._Float64(data=float(yaw)))
 
-    def arm_trajectory(self, msg) -> None:
+    def arm_trajectory(self, trajectory) -> None:
+        """A ``ballbot_control.parts.ArmTrajectory`` on ``arm_trajectory``."""
+        from builtin_interfaces.msg import Duration, Time
+        from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+        msg = JointTrajectory()
+        ns = int(trajectory.start_ns)
+        msg.header.stamp = Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+        msg.joint_names = list(trajectory.names)
+        for i, t in enumerate(trajectory.times):
+            pt = JointTrajectoryPoint()
+            pt.positions = [float(v) for v in trajectory.positions[i]]
+            if trajectory.velocities is not None:
+                pt.velocities = [float(v) for v in trajectory.velocities[i]]
+            d = int(round(t * 1e9))
+            pt.time_from_start = Duration(sec=d // 1_000_000_000, nanosec=d % 1_000_000_000)
+            msg.points.append(pt)
         self.pub_arm.publish(msg)
+
+    def station(self) -> tuple[float, float]:
+        """The outer loop's station point (odom, m) from its latest diagnostics (after a
+        fresh one: they come once a wall second)."""
+        time.sleep(1.2)
+        d = self.rec.diagnostics.get("outer_loop", {})
+        return float(d.get("station_x", "nan")), float(d.get("station_y", "nan"))
 
     def close(self) -> dict:
         """Stop the processes ({name: exit code}), then the observer."""

@@ -198,7 +198,7 @@ class BalanceConfig:
     use_feedforward: bool
     max_lean_command: float            # rad, clamp of the incoming lean
     stale_periods: int                 # a lean command this much older than due: upright
-    outer_loop_lag: bool               # tick k uses the outer loop's command of k-1
+    outer_loop_lag: str                # on | off | auto: tick k uses the outer loop's command of k-1
 
 
 class BalancePart(_Part):
@@ -207,11 +207,13 @@ class BalancePart(_Part):
     def __init__(self, cfg: BalanceConfig):
         super().__init__()
         self.cfg = cfg
+        self.lag_reason = f"outer_loop_lag {cfg.outer_loop_lag}"
         self.period = 1.0 / cfg.control_rate
         self.period_ns = int(round(1e9 / cfg.control_rate))
-        self.lag_ns = self.period_ns if cfg.outer_loop_lag else 0
+        lagged = self._lagged(cfg)
+        self.lag_ns = self.period_ns if lagged else 0
         self.design = lqr.design(cfg.model, lqr.load_design(cfg.design_file), self.period,
-                                 outer_lag=cfg.outer_loop_lag)
+                                 outer_lag=lagged)
         self.core = BalanceController(self.design, load_params(cfg.model), cfg.max_current,
                                       cfg.integral_limit, cfg.friction_viscous,
                                       cfg.friction_coulomb, cfg.friction_smoothing,
@@ -219,6 +221,19 @@ class BalancePart(_Part):
         self.restarts = Restarts()
         self.commanded = False              # a lean command has arrived at some point
         self.safe = ""
+
+    def _lagged(self, cfg: BalanceConfig) -> bool:
+        """Whether the lean command of the tick before is tracked (``outer_loop_lag``)."""
+        if cfg.outer_loop_lag not in ("on", "off", "auto"):
+            raise ValueError(f"outer_loop_lag must be on, off or auto, got {cfg.outer_loop_lag!r}")
+        if cfg.outer_loop_lag != "auto":
+            return cfg.outer_loop_lag == "on"
+        weights = lqr.load_design(cfg.design_file)
+        rho = max(d.spectral_radius for d in lqr.design(cfg.model, weights, self.period,
+                                                        check=False, outer_lag=True).values())
+        self.lag_reason = (f"outer_loop_lag auto: {'on' if rho < 1 else 'off'} (spectral radius "
+                           f"with the lag {rho:.4f} at {cfg.control_rate:g} Hz)")
+        return rho < 1.0
 
     @classmethod
     def from_values(cls, values) -> "BalancePart":

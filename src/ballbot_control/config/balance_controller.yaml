@@ -13,5 +13,8 @@ balance_controller:
     max_lean_command: 0.3        # rad, safety clamp of incoming desired lean
     stale_periods: 4             # a body_angle_cmd older than due by this many periods: balance upright
     sync_timeout: 0.02           # wall s to wait for the body_angle_cmd due for a tick (between processes)
-    outer_loop_lag: true         # use body_angle_cmd of tick k-1 at tick k
+    outer_loop_lag: auto         # on: track the body_angle_cmd of tick k-1 (the outer loop runs beside the
+                                 # balance loop, not on its critical path); off: of tick k; auto: on when
+                                 # the cascade is stable with that delay at this rate (ballbot_3d), else off
+                                 # (ballbot_3d_arms at 200 Hz)
     diagnostics_period: 1.0

@@ -138,3 +138,13 @@ def test_the_stack_holds_the_outer_command_for_one_period():
 def test_node_values_refuse_unknown_parameters():
     with pytest.raises(KeyError, match="no_such"):
         node_values("outer_loop", {"no_such": 1.0})
+
+
+@pytest.mark.parametrize("model, lagged", [("ballbot_3d", True), ("ballbot_3d_arms", False)])
+def test_outer_loop_lag_auto_takes_the_lag_only_where_the_cascade_stays_stable(model, lagged):
+    part = BalancePart.load({"model": model})
+    assert (part.lag_ns == PERIOD) is lagged, part.lag_reason
+    assert ("on" if lagged else "off") in part.lag_reason
+    assert BalancePart.load({"model": model, "outer_loop_lag": "off"}).lag_ns == 0
+    with pytest.raises(ValueError, match="on, off or auto"):
+        BalancePart.load({"outer_loop_lag": "sometimes"})

@@ -18,6 +18,8 @@ from ballbot_common import qos
 from ..balance import AngleCommand
 from ..parts import BalancePart
 from ..tick_join import TickJoin
+from ballbot_dynamics.config import one_of
+
 from .common import (CONTROL_RATE, ControllerNode, non_negative, positive, run, stamp_ns,
                      state_from_msg, steady_clock, to_stamp)
 
@@ -35,20 +37,21 @@ DESCRIPTIONS = {
     "max_lean_command": "rad, safety clamp of the incoming desired roll/pitch",
     "stale_periods": "control periods a body_angle_cmd may be older than due before balancing upright",
     "sync_timeout": "wall s to wait for the body_angle_cmd due for a tick (between processes)",
-    "outer_loop_lag": "true: tick k uses body_angle_cmd of tick k-1 (outer loop beside the balance loop); false: of tick k",
+    "outer_loop_lag": "on: tick k uses body_angle_cmd of tick k-1 (the outer loop beside the balance loop); off: of tick k; auto: on if the cascade is stable with that delay",
     "diagnostics_period": "wall s between diagnostics messages",
 }
 VALIDATORS = {"control_rate": CONTROL_RATE, "max_current": positive, "integral_limit": non_negative,
               "friction_viscous": non_negative, "friction_coulomb": non_negative,
               "friction_smoothing": positive, "friction_torque_smoothing": positive,
               "max_lean_command": positive, "stale_periods": positive, "sync_timeout": positive,
-              "diagnostics_period": positive}
+              "diagnostics_period": positive, "outer_loop_lag": one_of("on", "off", "auto")}
 
 
 class BalanceControllerNode(ControllerNode):
     def __init__(self, **kwargs):
         super().__init__("balance_controller", DESCRIPTIONS, VALIDATORS, **kwargs)
         self.part = self.ctrl = BalancePart.from_values(self.p)
+        self.get_logger().info(self.ctrl.lag_reason)
         for axis, d in self.ctrl.design.items():
             self.get_logger().info(
                 f"{axis} plane: k_angle {d.inner.k_angle:.1f} N m/rad, k_rate {d.inner.k_rate:.1f}, "

@@ -1,4 +1,5 @@
-"""Helpers for the planner experiments (thesis 1.4 and 4.3), ROS-free.
+"""Helpers for the planner experiments (thesis 1.4 and 4.3), ROS-free (bringup: they
+close the loop through the simulator and the control stack).
 
 * ``Trapezoid``: a rest-to-rest trapezoidal-velocity motion (piecewise-constant, i.e.
   discontinuous, acceleration), with the planner's trajectory interface
@@ -9,17 +10,10 @@
   acceleration as a given nonic.
 * ``piecewise_nonic`` / ``hold_move_hold``: C^4 arm constraint trajectories through
   goal configurations, and a hold / move / hold ball motion as spline waypoints.
-* ``closed_loop``: the 1.4 simulation without ROS: the hw_sim ``Simulator`` core
-  (nonlinear 3D model, friction, current saturation, drive Jacobian) closed with the
-  ``ballbot_control`` cores exactly as the node graph wires them (``OuterLoop``
-  trajectory law = planned shape + saturated PD compensation, ``BalanceController``
-  using the outer loop's command of the previous tick, ``StateEstimator`` on the
-  simulated IMU and quantized encoders, all with the nodes' configuration files).
-  IMU noise is off by default (``imu_noise=False``) so that both profiles see the same,
-  deterministic sensing; encoder quantization stays. Records the ball acceleration at
-  the physics rate (from the integrator's velocity increments) and the ball motor
-  torques actually applied. ``friction=False``: the frictionless model (hw_sim
-  ``friction`` false) and no friction compensation in the balance controller.
+* ``closed_loop``: the 1.4 simulation: a shape plan tracked in the one-process closed
+  loop (``ballbot_bringup.closed_loop``: the Simulator and the ControlStack, as the
+  node graph wires them), with the ball's acceleration at the physics rate and the
+  ball motor torques actually applied.
 * metrics: ``derivative``, ``peak``, ``tracking``.
 """
 from __future__ import annotations
@@ -83,7 +77,7 @@ def trapezoid_like(nonic, p0, pT) -> Trapezoid:
 
 
 def _smoothstep(s, k):
-    from .weights import smoothstep
+    from ballbot_planner.weights import smoothstep
     return smoothstep(s, k)
 
 
@@ -114,7 +108,7 @@ def hold_move_hold(p0, p1, t_hold0: float, t_move: float, t_hold1: float, spacin
     """Waypoints (times, (N, 2) positions) of: rest at p0 for t_hold0, a rest-to-rest
     nonic to p1 in t_move, rest for t_hold1 (dense samples: the planner's C^4 spline
     through them reproduces the piecewise motion)."""
-    from .trajectories import Nonic
+    from ballbot_planner.trajectories import Nonic
     p0, p1 = np.asarray(p0, float), np.asarray(p1, float)
     T = t_hold0 + t_move + t_hold1
     n = int(round(T / spacing))
@@ -174,50 +168,10 @@ class ClosedLoopResult:
     fallen: bool
 
 
-def closed_loop(plan, duration: float, settle: float = 0.5, rate: float = 200.0,
-                physics_rate: int = 1000, t_start: float = 0.5,
-                imu_noise: bool = False, friction: bool = True,
-                hw_overrides: dict | None = None) -> ClosedLoopResult:
-    """Track a ``ShapePlan`` (ballbot_3d) with the control cores on the Simulator core.
-
-    The robot starts balancing at rest; the reference starts at ``t_start``; the run
-    lasts ``t_start + duration + settle`` s. Controller settings are the nodes' config
-    defaults (ballbot_control/config/*.yaml)."""
-    from ballbot_control import lqr
-    from ballbot_control.balance import BalanceController, BodyState
-    from ballbot_control.estimator import StateEstimator
-    from ballbot_control.outer_loop import OuterLimits, OuterLoop, Reference
-    from ballbot_dynamics import drive, load_params
-    from ballbot_common.node_params import node_defaults
-    from ballbot_hw_sim.simulator import Simulator, default_config
-
-    dt = 1.0 / rate
-    cfg = default_config({"model": "ballbot_3d", "control_rate": int(rate),
-                          "physics_rate": int(physics_rate), "initial.legs_down": False,
-                          "initial.x": 0.0, "initial.y": 0.0, "lockstep": False,
-                          "friction": bool(friction),
-                          **({} if imu_noise else {"imu.orientation_noise": 0.0,
-                                                   "imu.gyro_noise": 0.0,
-                                                   "imu.accel_noise": 0.0}),
-                          **(hw_overrides or {})})
-    sim = Simulator(cfg, load_grid=False)
-    bc = node_defaults("ballbot_control", "balance_controller")
-    oc = node_defaults("ballbot_control", "outer_loop")
-    ec = node_defaults("ballbot_control", "state_estimator")
-    design = lqr.design("ballbot_3d", lqr.load_design(bc["design_file"]), dt,
-                        outer_lag=bool(bc["outer_loop_lag"]))
-    params = load_params("ballbot_3d")
-    fv, fc = (bc["friction_viscous"], bc["friction_coulomb"]) if friction else (0.0, 0.0)
-    bal = BalanceController(design, params, bc["max_current"], bc["integral_limit"], fv, fc,
-                            bc["friction_smoothing"], bc["use_feedforward"],
-                            bc["friction_torque_smoothing"])
-    limits = OuterLimits(oc["max_lean"], oc["max_lean_trajectory"], oc["max_compensation"],
-                         oc["max_position_error"], oc["max_velocity"], oc["max_accel"],
-                         oc["max_jerk"], oc["velocity_gain"])
-    outer = OuterLoop(design, limits, None)
-    est = StateEstimator(float(params["r"]), ec["velocity_filter_tau"], ec["rate_filter_tau"],
-                         ec["yaw_rate_from_gyro"])
-    outer.keep_station(np.zeros(2))
+def reference_of_plan(plan):
+    """The outer loop's Reference of a ``ShapePlan`` of ballbot_3d (planned body angles
+    [roll, pitch] from the plan's shape phi_x, phi_y)."""
+    from ballbot_control.outer_loop import Reference
     N = plan.t.size
 
     def xy(a):
@@ -225,58 +179,36 @@ def closed_loop(plan, duration: float, settle: float = 0.5, rate: float = 200.0,
         out[:, :a.shape[1]] = a
         return out
 
-    names = list(plan.shape_names)
-    ang = np.zeros((N, 2)); rat = np.zeros((N, 2)); acc = np.zeros((N, 2))
-    for k, nm in enumerate(names):
+    ang, rat, acc = np.zeros((N, 2)), np.zeros((N, 2)), np.zeros((N, 2))
+    for k, nm in enumerate(plan.shape_names):
         j = {"phi_x": 0, "phi_y": 1}[nm]
         ang[:, j], rat[:, j], acc[:, j] = plan.qs[:, k], plan.qsd[:, k], plan.qsdd[:, k]
-    ref = Reference(plan.t, xy(plan.position), xy(plan.velocity), xy(plan.acceleration),
-                    ang, rat, acc)
-    r = float(params["r"])
-    pl = sim.plant
-    ix, iy, px, py = pl.i_theta[0], pl.i_theta[1], pl.i_phi_x, pl.i_phi_y
-    n_ctrl = int(round((t_start + duration + settle) * rate))
-    sub = sim.substeps
-    T_ph, P, V, A = [], [], [], []
-    T_c, TQ, LC, L = [], [], [], []
-    cmd_prev = None
-    started = False
-    lag = bool(bc["outer_loop_lag"])
-    meas = sim.measurement
-    for k in range(n_ctrl):
-        t = k * dt
-        joints = {n: (float(pp), float(vv)) for n, pp, vv in
-                  zip(meas.joint_names, meas.joint_position, meas.joint_velocity)}
-        s = est.update(meas.stamp_ns, meas.imu.orientation, meas.imu.angular_velocity, joints)
-        p, v = np.array([s.x, s.y]), np.array([s.vx, s.vy])
-        if not started and t >= t_start - 1e-9:
-            outer.follow(ref, t)
-            started = True
-        cmd = outer.step(t, p, v, dt)
-        use = (cmd_prev if lag else cmd) or cmd
-        body = BodyState(s.roll, s.pitch, s.roll_rate, s.pitch_rate, s.theta_x_rate,
-                         s.theta_y_rate)
-        currents = bal.step(body, use, dt)
-        cmd_prev = cmd
-        sim.set_ball_currents(currents)
-        q = sim.q
-        T_c.append(t)
-        LC.append((use.roll, use.pitch))
-        L.append((q[px], q[py]))
-        for _ in range(sub):
-            sim.step(1)
-            q, qd, qdd = sim.q, sim.qd, sim.qdd
-            T_ph.append(sim.time)
-            P.append((r * (q[ix] + q[py]), r * (q[iy] - q[px])))
-            V.append((r * (qd[ix] + qd[py]), r * (qd[iy] - qd[px])))
-            A.append((r * (qdd[ix] + qdd[py]), r * (qdd[iy] - qdd[px])))
-        # the currents the simulator applied in this period (after its saturation)
-        TQ.append(drive.currents_to_ball_torques(np.asarray(sim.applied["currents"]), params))
-        # the sensors of the next control tick (Simulator.step_control without its
-        # physics loop, which ran above one physics step at a time)
-        meas = sim.measurement = sim._measure()
-        if sim.status == "fallen":
-            break
-    return ClosedLoopResult(np.array(T_ph), np.array(P), np.array(V), np.array(A),
-                            np.array(T_c), np.array(TQ), np.array(LC), np.array(L),
-                            sim.status == "fallen")
+    return Reference(plan.t, xy(plan.position), xy(plan.velocity), xy(plan.acceleration),
+                     ang, rat, acc)
+
+
+def closed_loop(plan, duration: float, settle: float = 0.5, rate: float = 200.0,
+                t_start: float = 0.5, imu_noise: bool = False, friction: bool = True,
+                hw_overrides: dict | None = None) -> ClosedLoopResult:
+    """Track a ``ShapePlan`` (ballbot_3d) in the one-process closed loop
+    (``closed_loop.simulate``: the Simulator and the ControlStack with the nodes'
+    configuration): the robot balances at rest, the reference starts at ``t_start``,
+    the run lasts ``t_start + duration + settle`` s. IMU noise is off by default
+    (``imu_noise``) so that two profiles see the same deterministic sensing (encoder
+    quantization stays); ``friction=False``: the frictionless model and no friction
+    compensation. Records the ball acceleration at the physics rate and the ball
+    motor torques actually applied."""
+    from ballbot_dynamics import drive, load_params
+    from .closed_loop import Follow, Mode, make_simulator, simulate
+
+    sim = make_simulator("ballbot_3d", rate, 0, imu_noise, friction, overrides=hw_overrides)
+    log = simulate(t_start + duration + settle, sim=sim, record_physics=True, friction=friction,
+                   events=[(0.0, Mode("navigate")), (t_start, Follow(reference_of_plan(plan)))])
+    params = load_params("ballbot_3d")
+    limit = sim.config.drive.max_current
+    torque = np.array([drive.currents_to_ball_torques(np.clip(c, -limit, limit), params)
+                       for c in log.currents])
+    ph = log.physics
+    return ClosedLoopResult(ph["t"], ph["position"], ph["velocity"], ph["acceleration"],
+                            log.t, torque, log.lean_command,
+                            np.stack([log.truth["roll"], log.truth["pitch"]], 1), log.fallen)
