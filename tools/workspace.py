@@ -38,7 +38,7 @@ WHEEL_BUILD_PREFIX = "/opt/python/cp311-cp311"
 #: Python sources are symlink-installed, so editing them needs no rebuild.
 PYTHON_PACKAGE_BUILD_FILES = ("setup.py", "setup.cfg", "package.xml")
 #: Folders whose file list (not content, they are symlinked) decides a rebuild.
-PYTHON_PACKAGE_DATA_DIRS = ("config", "launch", "resource", "maps")
+PYTHON_PACKAGE_DATA_DIRS = ("config", "launch", "resource", "maps", "rviz")
 
 
 class SetupError(RuntimeError):

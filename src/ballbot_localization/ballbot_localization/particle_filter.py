@@ -5,12 +5,16 @@ Particles are base_footprint poses (x, y, yaw) in the map with normalized weight
 * ``predict``: every particle moves by the odometry motion with sampled noise
   (``motion_model``).
 * ``correct``: weights times the likelihood-field likelihood of the scan. The scan's
-  fit, the weighted mean over particles of the geometric-mean beam likelihood (1/m,
-  independent of the number of beams), feeds two averages w_slow and w_fast
+  fit, the mean over the particles weighted after the scan of their geometric-mean
+  beam likelihood (1/m, independent of the number of beams: how well the hypotheses the
+  scan supports explain it, whatever random particles are around), feeds two averages w_slow and w_fast
   (``alpha_slow`` < ``alpha_fast``); when the fast one drops below the slow one the
   robot has probably been moved (kidnapped), and a fraction 1 - w_fast / w_slow of the
   next resampling is drawn uniformly over the free space (Augmented MCL, Probabilistic
-  Robotics 8.3.5). Fractions below ``recovery_min_fraction`` are the fit's own
+  Robotics 8.3.5). Unlike there, w_slow follows a rising fit at the fast rate and only
+  a falling one at the slow rate, so it holds the fit of a localized robot instead of
+  the poor first fit of a fresh particle set (which would let a filter that locked
+  onto a partial match stay there). Fractions below ``recovery_min_fraction`` are the fit's own
   scan-to-scan noise and inject nothing. Unlike AMCL the averages are not restarted
   after an injection: it goes on, growing towards a global localization, for as long as
   the fit stays below what it was, and stops once the particles found the robot again.
@@ -167,12 +171,16 @@ class ParticleFilter:
         if self.count == 0 or len(endpoints) == 0:
             return math.nan
         ll = self.field.log_likelihood(self.poses, endpoints, range_max)
-        fit = float(np.dot(self.weights, np.exp(ll / len(endpoints))))
         w = self.weights * np.exp(ll - ll.max())
         self.weights = w / w.sum()
+        fit = float(np.dot(self.weights, np.exp(ll / len(endpoints))))
         cfg = self.config
-        self.w_slow = fit if self.w_slow == 0.0 else self.w_slow + cfg.alpha_slow * (fit - self.w_slow)
-        self.w_fast = fit if self.w_fast == 0.0 else self.w_fast + cfg.alpha_fast * (fit - self.w_fast)
+        if self.w_slow == 0.0:
+            self.w_slow = self.w_fast = fit
+        else:
+            rise = cfg.alpha_fast if fit > self.w_slow else cfg.alpha_slow
+            self.w_slow += rise * (fit - self.w_slow)
+            self.w_fast += cfg.alpha_fast * (fit - self.w_fast)
         self.last_fit = fit
         return fit
 
