@@ -92,14 +92,15 @@ def test_environment_keeps_user_choices():
                                                                    str(workspace.VENV)]
 
 
-def test_colcon_lists_the_seven_packages():
+def test_colcon_lists_the_workspace_packages():
     out = subprocess.run([str(ROOT / "ballbot"), "exec", "--", "colcon", "list", "--names-only",
                           "--base-paths", str(ROOT / "src")],
                          capture_output=True, text=True, timeout=120)
     assert out.returncode == 0, out.stderr
     assert sorted(out.stdout.split()) == ["ballbot_bringup", "ballbot_common", "ballbot_control",
-                                          "ballbot_dynamics", "ballbot_hw_sim", "ballbot_msgs",
-                                          "ballbot_planner"]
+                                          "ballbot_dynamics", "ballbot_hw_sim",
+                                          "ballbot_localization", "ballbot_msgs",
+                                          "ballbot_planner", "tf2_msgs"]
 
 
 def test_unimplemented_subcommand_says_so(monkeypatch, capsys):

@@ -276,3 +276,15 @@ def _arms(u: _Urdf, g: RobotGeometry) -> None:
         u.link(hand, [(("sphere", {"radius": float(s["hand_radius"])}), (0, 0, 0), "metal")],
                inertial=(p["m_a"], (0, 0, 0), (p["I_a_xx"], p["I_a_yy"], p["I_a_zz"])))
         u.joint(f"arm_{side}_hand_joint", "fixed", link, hand, xyz=(0, 0, -l_a))
+
+
+def main(argv=None) -> int:
+    """``python -m ballbot_dynamics.description [MODEL]``: print the URDF."""
+    import sys
+    args = sys.argv[1:] if argv is None else argv
+    print(urdf(args[0] if args else "ballbot_3d"), end="")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -38,7 +38,7 @@ from tf2_msgs.msg import TFMessage
 
 from ballbot_common.node_main import run
 from ballbot_common.node_params import declare_from_config
-from ballbot_common.publication_counter import count_publications
+from ballbot_common.publication_counter import count_publications, has_audience
 
 from ..grid import Grid, GridError
 from ..likelihood_field import Scan
@@ -329,6 +329,8 @@ class LocalizerNode(Node):
         msg.pose.pose = _pose(*e.pose)
         msg.pose.covariance = covariance_6x6(e.covariance)
         self.pub_pose.publish(msg)
+        if not has_audience(self.pub_particles):
+            return                    # up to max particles: not built for nobody
         pf = self.core.filter
         arr = PoseArray()
         arr.header = msg.header
