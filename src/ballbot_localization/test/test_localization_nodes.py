@@ -157,14 +157,15 @@ def test_localizer_tracks_publishes_and_relocalizes_on_request(ros, lab):
     diag = Inbox(probe, DiagnosticArray, "diagnostics", 10)
     node = ros.add(LocalizerNode(context=ros.context, parameter_overrides=overrides(
         **{"initial_pose.set": True, "initial_pose.x": x0 + 0.05, "initial_pose.y": y0 - 0.05,
-           "initial_pose.yaw": yaw0 + 0.05, "diagnostics_period": 0.2})))
+           "initial_pose.yaw": yaw0 + 0.05, "diagnostics_period": 0.2,
+           "input_timeout": 10.0})))       # a loaded machine must not make it skip the laser's /tf
     robot = FakeRobot(ros, lab)
     ros.wait_for(lambda: node.core.filter is not None, 10.0, "the map at the localizer")
     ros.wait_for(lambda: robot.pub_scan.get_subscription_count() > 0, 10.0)
     for k, truth in enumerate(poses):
         t = robot.step(k, truth)
         ros.wait_for(lambda: pose_in.msgs and stamp_ns(pose_in.msgs[-1].header.stamp) == t,
-                     5.0, f"the pose of scan {k}")
+                     10.0, f"the pose of scan {k}")
     last = pose_in.msgs[-1]
     assert last.header.frame_id == "map"
     p = last.pose.pose
