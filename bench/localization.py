@@ -13,7 +13,7 @@ would show as a robot going astray. The error is that of ``map -> odom * odom`` 
 /tf lookup of base_footprint in map gives) against the simulator's ground truth, every
 control period.
 
-* ``lab_60s.*``: 60 s through the lab (eight 5 s moves round the room and through its
+* ``lab_60s.*``: 60 s through the lab (nine 5 s moves round the room and through its
   middle, heading turns, a 60 N push while moving and an 80 N push at rest). Targets:
   RMS position error <= 3 cm, heading <= 2 deg; the maxima are reported.
   ``lab_60s.odometry_errors.*``: the same with worse odometry than the simulator's: the
