@@ -96,11 +96,11 @@ class LibraryConfig:
     @classmethod
     def from_config(cls, **overrides) -> "LibraryConfig":
         """Defaults from navigator.yaml and the robot description, then ``overrides``."""
-        from ballbot_dynamics.geometry import footprint_radius
+        from ballbot_dynamics.robot import load_robot
         p = planner_config()
         base = dict(spacing=float(p["library.spacing"]), cell_size=float(p["library.cell_size"]),
                     raster_cell=float(p["library.raster_cell"]),
-                    footprint_radius=footprint_radius(),
+                    footprint_radius=load_robot().body_radius,
                     unknown_is_occupied=bool(p["library.unknown_is_occupied"]),
                     conditions=tuple(p["library.validity_conditions"]),
                     merge_symmetric=bool(p["library.merge_symmetric"]))

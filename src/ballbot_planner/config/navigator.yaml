@@ -1,7 +1,7 @@
 # navigator defaults: the policy library, graph, trees and laser replanning (thesis 5.3);
 # --params-file form. The core (ballbot_planner.instantiation / policy_graph / occupancy)
 # reads the same values through planner_config(), so nothing here is repeated in Python.
-# The footprint radius comes from the robot description (ballbot_dynamics geometry.yaml).
+# The footprint radius comes from the robot description (ballbot_dynamics config/robot.yaml, body.radius).
 navigator:
   ros__parameters:
     library:

@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from graph_fixtures import assert_consistent_tree, small_palette
-from ballbot_dynamics.geometry import footprint_radius
+from ballbot_dynamics.robot import load_robot
 from ballbot_planner.policy_graph import GoalError, build_tree
 from ballbot_planner.policy_planner import PolicyPlanner
 from ballbot_planner.procedural_maps import fill_box, lab_like_map
@@ -33,7 +33,7 @@ def planner():
 
 
 def test_defaults_come_from_the_config_and_the_robot_description(planner):
-    assert planner.library.config.footprint_radius == footprint_radius() == 0.184
+    assert planner.library.config.footprint_radius == load_robot().body_radius == 0.184
     assert planner.library.grid.resolution == 0.1 and planner.library.spacing == 0.5
     assert planner.cost == "time"
 
