@@ -8,7 +8,8 @@ palette. Per map:
 
 * ``instances``: valid instantiated policies (the thesis: 4521 for its 39 policies);
 * ``library_graph_s``: palette + map -> library (rasterized templates, validity, cell
-  index) -> graph (CSR), median of ``runs``; target 0.25 s on the lab (thesis 2.5 s);
+  index) -> graph (CSR), median of ``runs`` (configuration files read beforehand);
+  target 0.25 s on the lab (thesis 2.5 s);
 * ``tree_s``: one policy tree (Dijkstra from the goal over the whole graph), median;
   target 5 ms on the lab (thesis 0.05 s);
 * ``update_s``: one replanning update after a new obstacle: a 0.3 m box dropped on the
@@ -18,7 +19,9 @@ palette. Per map:
 * ``scratch_tree_s``: a tree from scratch for the same obstacles in the same run, and
   ``update_speedup`` = scratch / update (medians);
 * ``scan_s``: integrating one 501-beam, 180-degree scan into the laser grid;
-* ``affected_nodes``: median size of U.
+* ``repair_thesis_s``: Alg. 5.3 + 5.4 exactly as written, for the same obstacles;
+* ``affected_nodes`` (nodes the default repair re-solves) and ``affected_nodes_thesis``
+  (|U| of Alg. 5.3), medians.
 
 ``growth.<figure>.exponent`` is the slope of log(figure) against log(free area) from the
 lab to office50: 1 means linear in the area. ``lab.coverage_*`` are the coverage at
@@ -38,10 +41,9 @@ import time
 import numpy as np
 
 from ballbot_hw_sim.maps import load_map
-from ballbot_planner.instantiation import (CoverageConfig, LibraryConfig, coverage,
-                                           instantiate)
+from ballbot_planner.instantiation import CoverageConfig, coverage, instantiate
 from ballbot_planner.occupancy import as_grid_map
-from ballbot_planner.policy_graph import GoalError, build_graph, build_tree
+from ballbot_planner.policy_graph import GoalError, Replanner, build_tree
 from ballbot_planner.policy_planner import PolicyPlanner
 from ballbot_planner.procedural_maps import fill_box, office_map
 from ballbot_planner.synthetic_palette import synthetic_palette
@@ -95,8 +97,10 @@ def _box_cells(grid, center):
 
 
 def _update_trials(planner: PolicyPlanner, trials: int, rng):
-    """(update s, scratch s, |U|) per trial of a box dropped on the route."""
+    """Per trial of a box dropped on the route: (update s, scratch s, thesis repair s,
+    |affected| default, |U| thesis)."""
     lib, tree = planner.library, planner.tree
+    thesis = Replanner(planner.graph, planner.replanners[0].base, method="thesis")
     starts = np.flatnonzero(np.isfinite(tree.cost_to_goal) & (lib.kind() == "rest"))
     starts = starts[starts != tree.goal]
     out = []
@@ -117,8 +121,12 @@ def _update_trials(planner: PolicyPlanner, trials: int, rng):
         t0 = time.perf_counter()
         build_tree(planner.graph, tree.goal, planner.valid, planner.cost)
         scratch = time.perf_counter() - t0
-        out.append((update, scratch, report.repairs[0].affected.size))
+        t0 = time.perf_counter()
+        U = thesis.update(planner.valid).affected
+        repair_thesis = time.perf_counter() - t0
+        out.append((update, scratch, repair_thesis, report.repairs[0].affected.size, U.size))
         planner.set_dynamic_obstacles(np.zeros(lib.grid.shape, bool))
+        thesis.update(planner.valid)
     return out
 
 
@@ -136,16 +144,15 @@ def bench_map(name, grid, wanted, palette, palette_note, quick):
     runs = 3 if quick or name == "office50" else 7
     trials = 10 if quick else 30
     rng = np.random.default_rng(0)
-    cfg = LibraryConfig.from_config()
-    build_s, planner = _median_time(lambda: PolicyPlanner.from_config(palette, grid), runs)
+    cfg, rule, cost = PolicyPlanner.configuration()
+    build_s, planner = _median_time(lambda: PolicyPlanner(palette, grid, cfg, rule, cost), runs)
     lib, graph = planner.library, planner.graph
     goal = _goal(planner, np.asarray(wanted))
     tree_s, tree = _median_time(lambda: build_tree(graph, planner.tree.goal, cost=planner.cost),
                                 runs if name == "office50" else 50)
     trials_out = _update_trials(planner, trials, rng)
-    update = statistics.median(t[0] for t in trials_out)
-    scratch = statistics.median(t[1] for t in trials_out)
-    affected = statistics.median(t[2] for t in trials_out)
+    update, scratch, repair_thesis, affected, affected_thesis = (
+        statistics.median(t[k] for t in trials_out) for k in range(5))
     scan = _scan_time(planner, goal, 20)
     free_area = float((~lib.grid.occupied).sum()) * lib.grid.resolution ** 2
     reached = int(np.isfinite(tree.cost_to_goal).sum())
@@ -169,7 +176,11 @@ def bench_map(name, grid, wanted, palette, palette_note, quick):
         rec("scratch_tree_s", scratch, "s", "lower"),
         rec("update_speedup", scratch / update, "x", "higher", None,
             "from-scratch tree / repair, medians of the same trials"),
-        rec("affected_nodes", affected, "count", "lower"),
+        rec("repair_thesis_s", repair_thesis, "s", "lower", None,
+            "Alg. 5.3 + 5.4 as written (U = base subtrees of the invalid nodes), same trials"),
+        rec("affected_nodes", affected, "count", "lower", None,
+            "nodes re-solved by the default repair (their cost rises)"),
+        rec("affected_nodes_thesis", affected_thesis, "count", "lower", None, "|U| of Alg. 5.3"),
         rec("scan_s", scan, "s", "lower", None, "501 beams, 4 m returns, 0.1 m cells"),
     ]
     if lab:
@@ -187,7 +198,8 @@ def growth(records):
     out = []
     small, large = "lab", "office50" if "office50.free_area_m2" in by else "office20"
     ratio = by[f"{large}.free_area_m2"] / by[f"{small}.free_area_m2"]
-    for figure in ("instances", "edges", "library_graph_s", "tree_s", "update_s", "scratch_tree_s"):
+    for figure in ("instances", "edges", "library_graph_s", "tree_s", "update_s", "scratch_tree_s",
+                   "affected_nodes"):
         a, b = by[f"{small}.{figure}"], by[f"{large}.{figure}"]
         out.append({"metric": f"growth.{figure}.exponent", "value": math.log(b / a) / math.log(ratio),
                     "unit": "1", "target": None, "better": "lower",

@@ -94,10 +94,11 @@ class LibraryConfig:
         object.__setattr__(self, "conditions", tuple(c for c in CONDITIONS if c in self.conditions))
 
     @classmethod
-    def from_config(cls, **overrides) -> "LibraryConfig":
-        """Defaults from navigator.yaml and the robot description, then ``overrides``."""
+    def from_config(cls, params: dict | None = None, **overrides) -> "LibraryConfig":
+        """Defaults from navigator.yaml (or ``params``, its flattened content) and the
+        robot description, then ``overrides``."""
         from ballbot_dynamics.robot import load_robot
-        p = planner_config()
+        p = params if params is not None else planner_config()
         base = dict(spacing=float(p["library.spacing"]), cell_size=float(p["library.cell_size"]),
                     raster_cell=float(p["library.raster_cell"]),
                     footprint_radius=load_robot().body_radius,
@@ -180,7 +181,9 @@ class Raster:
         """Sub-cells within ``radius`` (m, centre to centre) of a sub-cell of the set."""
         from scipy.ndimage import distance_transform_edt
         pad = int(math.ceil(radius / f)) + 1
-        outside = np.pad(~self.mask, pad, constant_values=True)
+        nx, ny = self.mask.shape
+        outside = np.ones((nx + 2 * pad, ny + 2 * pad), bool)
+        outside[pad:pad + nx, pad:pad + ny] = ~self.mask
         return Raster(self.lo - pad, distance_transform_edt(outside) * f <= radius)
 
     def cells(self, phase, k: int) -> "Stencil":
@@ -213,11 +216,14 @@ class Stencil:
         """Maximal horizontal runs (drow, c0, c1), inclusive columns."""
         if self.mask.size == 0:
             return np.zeros((0, 3), np.int64)
-        m = np.pad(self.mask, ((0, 0), (1, 1)))
-        starts = np.argwhere(m[:, 1:-1] & ~m[:, :-2])
-        ends = np.argwhere(m[:, 1:-1] & ~m[:, 2:])
-        return np.stack([starts[:, 0] + self.lo[0], starts[:, 1] + self.lo[1],
-                         ends[:, 1] + self.lo[1]], 1)
+        rows, cols = self.mask.shape
+        m = np.zeros((rows, cols + 2), np.int8)      # a free column either side of each row
+        m[:, 1:-1] = self.mask
+        step = np.diff(m.ravel())
+        starts, ends = np.flatnonzero(step == 1) + 1, np.flatnonzero(step == -1)
+        row = starts // (cols + 2)
+        return np.stack([row + self.lo[0], starts - row * (cols + 2) - 1 + self.lo[1],
+                         ends - row * (cols + 2) - 1 + self.lo[1]], 1)
 
     def reach(self) -> int:
         """Largest Chebyshev distance (cells) of a cell from the lattice point's cell."""
@@ -261,8 +267,10 @@ def _policy_rasters(policy: Policy, radius: float, f: float, d: float) -> dict[s
     largest sampling step) therefore covers every sub-cell the region touches."""
     slack = f * math.sqrt(2.0)
     centers = policy.position
-    S = _ellipse_projections(np.concatenate([policy.domain, policy.outer_domain]))
-    marks = _mark_ellipses(np.concatenate([centers, centers]), S, f)
+    # D(t) inside D'(t) (the data model's promise, checked): marking D' alone suffices
+    inner = np.linalg.eigvalsh(policy.domain - policy.outer_domain).min() >= -1e-9
+    P = policy.outer_domain if inner else np.concatenate([policy.domain, policy.outer_domain])
+    marks = _mark_ellipses(np.tile(centers, (len(P) // len(centers), 1)), _ellipse_projections(P), f)
     step = np.linalg.norm(np.diff(centers, axis=0), axis=1).max(initial=0.0)
     out = {"domains": marks.grown(radius + slack + 0.5 * step, f)}
     for name, point, v in (("behind", policy.position[0], policy.velocity[0]),

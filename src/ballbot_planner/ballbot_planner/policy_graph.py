@@ -40,7 +40,6 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import depth_first_order, dijkstra
 
 from .instantiation import PolicyLibrary, _expand_ranges
-from .policy import rotation
 
 __all__ = ["PolicyGraph", "PolicyTree", "Replanner", "RepairResult", "SurveillancePlan",
            "GoalError", "build_graph", "build_tree", "goal_node", "affected_nodes",
@@ -104,21 +103,18 @@ class PolicyGraph:
 
 
 def _template_successors(library: PolicyLibrary):
-    """Per template, the (successor template, lattice step) pairs from ``prepares``."""
+    """Per template, the (successor template, lattice step) pairs from ``prepares``: for
+    (a, b, r) and each heading ra of a, a's template at ra is followed by b's at ra + r,
+    one step of a's (rotated) displacement on."""
     tm = library.templates
-    policies = library.palette.policies
-    d = library.d
-    triples = set()
-    for a, b, r in library.palette.prepares:
-        step = policies[a].displacement / d
-        for ra in range(4):
-            ta, tb = int(tm.of[a, ra]), int(tm.of[b, (ra + r) % 4])
-            ds = np.round(rotation(ra) @ step).astype(np.int64)
-            triples.add((ta, tb, int(ds[0]), int(ds[1])))
-    rows = np.array(sorted(triples), np.int64).reshape(-1, 4)
+    rel = np.asarray(library.palette.prepares, dtype=np.int64).reshape(-1, 3)
+    ra = np.arange(4)
+    ta = tm.of[rel[:, 0, None], ra[None, :]].ravel()
+    tb = tm.of[rel[:, 1, None], (ra[None, :] + rel[:, 2, None]) % 4].ravel()
+    rows = np.unique(np.column_stack([ta, tb, tm.step[ta]]), axis=0)
     ptr = np.zeros(len(tm) + 1, np.int64)
-    np.add.at(ptr, rows[:, 0] + 1, 1)
-    return np.cumsum(ptr), rows[:, 1], rows[:, 2:]
+    np.cumsum(np.bincount(rows[:, 0], minlength=len(tm)), out=ptr[1:])
+    return ptr, rows[:, 1], rows[:, 2:]
 
 
 def _edges(library: PolicyLibrary) -> tuple[np.ndarray, np.ndarray]:

@@ -63,14 +63,19 @@ class PolicyPlanner:
         self.replanners: list[Replanner] = []
         self.surveillance: SurveillancePlan | None = None
 
-    @classmethod
-    def from_config(cls, palette, grid, **library_overrides) -> "PolicyPlanner":
-        """With the defaults of navigator.yaml (and the robot's footprint radius)."""
+    @staticmethod
+    def configuration(**library_overrides) -> tuple[LibraryConfig, LaserHysteresis, str]:
+        """(library config, laser rule, tree cost) from navigator.yaml and the robot."""
         p = planner_config()
         rule = LaserHysteresis(**{k: int(p[f"laser_grid.{k}"]) for k in (
             "hit_weight", "miss_weight", "occupied_level", "free_level", "max_level")})
-        return cls(palette, grid, LibraryConfig.from_config(**library_overrides), rule,
-                   cost=str(p["tree.cost"]))
+        return LibraryConfig.from_config(p, **library_overrides), rule, str(p["tree.cost"])
+
+    @classmethod
+    def from_config(cls, palette, grid, **library_overrides) -> "PolicyPlanner":
+        """With the defaults of navigator.yaml (and the robot's footprint radius)."""
+        config, rule, cost = cls.configuration(**library_overrides)
+        return cls(palette, grid, config, rule, cost=cost)
 
     # -- validity ----------------------------------------------------------------------
     @property
