@@ -23,8 +23,10 @@ palette. Per map:
 * ``affected_nodes`` (nodes the default repair re-solves) and ``affected_nodes_thesis``
   (|U| of Alg. 5.3), medians.
 
-``growth.<figure>.exponent`` is the slope of log(figure) against log(free area) from the
-lab to office50: 1 means linear in the area. ``lab.coverage_*`` are the coverage at
+``growth.<figure>.exponent`` is the slope of log(figure) against log(free area) from
+office20 to office50 (lab to office20 with --quick): 1 means linear in the area.
+``lab_area.instances`` counts the instances the thesis's way: start points in a
+3.5 m x 3.5 m area with the lab's two obstacles, on a larger free floor. ``lab.coverage_*`` are the coverage at
 spacing d, d/2 and d/4 (uniform states, speeds up to 0.25 m/s).
 
 Palette: the stand-in ``synthetic_palette`` (39 policies, unverified domains) until the
@@ -54,8 +56,17 @@ BOX = 0.3        # m, side of the new obstacle of an update
 
 
 def load_palette():
-    """(palette, description)."""
-    return synthetic_palette(), "synthetic stand-in palette, 39 policies"
+    """(palette, description): the shipped verified palette when the package has one,
+    else the synthetic stand-in."""
+    try:
+        from ballbot_planner.palette import default_palette_path, load_default_palette
+    except ImportError:
+        return synthetic_palette(), "synthetic stand-in palette (39 policies; no palette module)"
+    path = default_palette_path()
+    if not path.is_file():
+        return synthetic_palette(), "synthetic stand-in palette (39 policies; no palette file)"
+    palette = load_default_palette()
+    return palette, f"verified palette {path.name} ({len(palette.policies)} policies)"
 
 
 def maps(quick: bool):
@@ -194,17 +205,33 @@ def bench_map(name, grid, wanted, palette, palette_note, quick):
 
 
 def growth(records):
+    """Exponent of each figure against the free area between the two office floors
+    (one generator, so the same structure at two sizes)."""
     by = {r["metric"]: r["value"] for r in records}
-    out = []
-    small, large = "lab", "office50" if "office50.free_area_m2" in by else "office20"
+    small, large = ("office20", "office50") if "office50.free_area_m2" in by else ("lab", "office20")
     ratio = by[f"{large}.free_area_m2"] / by[f"{small}.free_area_m2"]
+    out = []
     for figure in ("instances", "edges", "library_graph_s", "tree_s", "update_s", "scratch_tree_s",
                    "affected_nodes"):
         a, b = by[f"{small}.{figure}"], by[f"{large}.{figure}"]
         out.append({"metric": f"growth.{figure}.exponent", "value": math.log(b / a) / math.log(ratio),
                     "unit": "1", "target": None, "better": "lower",
-                    "note": f"log({large}/{small}) / log(free area ratio {ratio:.1f}); 1 = linear in area"})
+                    "note": f"log({large}/{small}) / log(free area ratio {ratio:.2f}); 1 = linear in area"})
     return out
+
+
+def thesis_area_count(palette, note):
+    """The thesis's count setup: start points in a 3.5 m x 3.5 m area holding the lab's two
+    obstacles, on a larger free floor that domains may reach into."""
+    from ballbot_planner.procedural_maps import random_box_map
+    floor = random_box_map(7.5, 7.5, 0, 0, resolution=0.05)
+    for x0, y0 in ((1.0 + 2.0, 2.0 + 2.0), (2.0 + 2.0, 1.0 + 2.0)):
+        fill_box(floor.occupied, floor.resolution, floor.origin, x0, y0, x0 + 0.5, y0 + 0.5)
+    lib = instantiate(palette, floor, PolicyPlanner.configuration()[0], region=(2.0, 5.5, 2.0, 5.5))
+    return [{"metric": "lab_area.instances", "value": lib.size, "unit": "count", "target": None,
+             "better": "higher", "note": f"{note}; start points in the 3.5 m x 3.5 m area with the "
+             f"lab's obstacles, floor around it free; {lib.candidates} candidates; thesis 4521 "
+             "for 39 policies"}]
 
 
 def run(quick: bool = False) -> list[dict]:
@@ -212,4 +239,4 @@ def run(quick: bool = False) -> list[dict]:
     records = []
     for name, grid, wanted in maps(quick):
         records += bench_map(name, grid, wanted, palette, note, quick)
-    return records + growth(records)
+    return records + thesis_area_count(palette, note) + growth(records)

@@ -48,7 +48,7 @@ import numpy as np
 from .occupancy import GridMap, as_grid_map
 from .policy import KINDS, Placement, Policy, rotation, state_rotation
 
-__all__ = ["LibraryConfig", "CoverageConfig", "PaletteError", "PolicyLibrary", "Templates",
+__all__ = ["LibraryConfig", "CoverageConfig", "PaletteConventionError", "PolicyLibrary", "Templates",
            "build_templates", "instantiate", "covered", "sample_states",
            "instantiate_to_coverage", "coverage", "planner_config", "CONDITIONS"]
 
@@ -56,7 +56,7 @@ CONDITIONS = ("domains", "behind", "ahead")
 _TOL = 1e-6
 
 
-class PaletteError(ValueError):
+class PaletteConventionError(ValueError):
     """The palette breaks a convention the library relies on (the text says which)."""
 
 
@@ -334,27 +334,27 @@ def _same_placement(p: Policy, r1: int, r2: int) -> bool:
 
 
 def check_palette(policies: list[Policy], prepares, d: float) -> None:
-    """Raise PaletteError unless the palette follows the library's conventions."""
+    """Raise PaletteConventionError unless the palette follows the library's conventions."""
     if not policies:
-        raise PaletteError("the palette has no policies")
+        raise PaletteConventionError("the palette has no policies")
     for i, p in enumerate(policies):
         if not isinstance(p, Policy):
-            raise PaletteError(f"policy {i} is a {type(p).__name__}, not a Policy")
+            raise PaletteConventionError(f"policy {i} is a {type(p).__name__}, not a Policy")
         if np.abs(p.position[0]).max() > _TOL:
-            raise PaletteError(f"policy {p.name}: must start at the origin of its frame, "
+            raise PaletteConventionError(f"policy {p.name}: must start at the origin of its frame, "
                                f"starts at {p.position[0].tolist()}")
         steps = p.displacement / d
         if np.abs(steps - np.round(steps)).max() > _TOL:
-            raise PaletteError(f"policy {p.name}: end displacement {p.displacement.tolist()} m is "
+            raise PaletteConventionError(f"policy {p.name}: end displacement {p.displacement.tolist()} m is "
                                f"not a whole multiple of d = {d} m")
         for where, v in (("start", p.velocity[0]), ("end", p.velocity[-1])):
             if min(abs(v[0]), abs(v[1])) > _TOL:
-                raise PaletteError(f"policy {p.name}: {where} velocity {v.tolist()} is not along a grid axis")
+                raise PaletteConventionError(f"policy {p.name}: {where} velocity {v.tolist()} is not along a grid axis")
     n = len(policies)
     for rel in prepares:
         if (len(rel) != 3 or not all(isinstance(x, (int, np.integer)) for x in rel)
                 or not (0 <= rel[0] < n and 0 <= rel[1] < n and 0 <= rel[2] < 4)):
-            raise PaletteError(f"prepares entry {rel!r}: expected (a, b, r) with a, b policy "
+            raise PaletteConventionError(f"prepares entry {rel!r}: expected (a, b, r) with a, b policy "
                                f"indices < {n} and r in 0..3")
 
 
@@ -686,11 +686,13 @@ def _blocked(q: _OccupancyQueries, stencils: list[Stencil], rows: np.ndarray, co
 
 
 def instantiate(palette, grid, config: LibraryConfig | None = None,
-                spacing: float | None = None, templates: Templates | None = None) -> PolicyLibrary:
+                spacing: float | None = None, templates: Templates | None = None,
+                region: tuple[float, float, float, float] | None = None) -> PolicyLibrary:
     """The valid instances of ``palette`` (``policies``, ``prepares``) on ``grid`` (any
     form ``as_grid_map`` accepts) at lattice spacing ``spacing`` (default d; d halved a
     whole number of times). ``templates`` from ``build_templates`` for the same palette,
-    configuration and spacing skip the rasterization (they do not depend on the map)."""
+    configuration and spacing skip the rasterization (they do not depend on the map).
+    ``region`` (x0, x1, y0, y1), m: start points only there (default: the whole map)."""
     import time
     t0 = time.perf_counter()
     config = config or LibraryConfig.from_config()
@@ -699,6 +701,10 @@ def instantiate(palette, grid, config: LibraryConfig | None = None,
     if not (_is_multiple(d, h) and _is_power_of_two(round(d / h))):
         raise ValueError(f"spacing {h} m must be d = {d} m halved a whole number of times")
     policies = list(palette.policies)
+    step = getattr(palette, "grid_step", None)
+    if step is not None and abs(float(step) - d) > 1e-9:
+        raise PaletteConventionError(f"the palette is designed for d = {step} m, the library is "
+                                     f"configured for d = {d} m (library.spacing)")
     check_palette(policies, palette.prepares, d)
     source = as_grid_map(grid, config.unknown_is_occupied)
     cgrid = source.resampled(config.cell_size)
@@ -709,6 +715,11 @@ def instantiate(palette, grid, config: LibraryConfig | None = None,
     f, k = templates.subcell, templates.k
     s = int(round(d / config.cell_size))
     x_min, x_max, y_min, y_max = source.extent
+    if region is not None:
+        x0, x1, y0, y1 = (float(v) for v in region)
+        if not (x_min <= x0 <= x1 <= x_max and y_min <= y0 <= y1 <= y_max):
+            raise ValueError(f"region {region} must lie on the map {source.extent}")
+        x_min, x_max, y_min, y_max = x0, x1, y0, y1
     gmin = np.array([math.floor(x_min / d), math.floor(y_min / d)], np.int64)
     Ni, Nj = (np.array([math.ceil(x_max / d), math.ceil(y_max / d)]) - gmin + 1).tolist()
     X0 = np.round(np.array(cgrid.origin) / f).astype(np.int64)

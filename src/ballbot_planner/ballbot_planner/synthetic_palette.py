@@ -69,7 +69,7 @@ class SyntheticPalette:
     """``policies`` and ``prepares`` as the palette file provides them (module doc)."""
     policies: list[Policy]
     prepares: list[tuple[int, int, int]]
-    d: float = 0.5
+    grid_step: float = 0.5              # m, d
 
     def index(self, name: str) -> int:
         return next(i for i, p in enumerate(self.policies) if p.name == name)

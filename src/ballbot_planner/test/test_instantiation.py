@@ -4,7 +4,7 @@ import pytest
 from scipy.spatial import cKDTree
 
 from graph_fixtures import config, empty_room, find_node, full_palette, small_palette
-from ballbot_planner.instantiation import (CONDITIONS, CoverageConfig, PaletteError,
+from ballbot_planner.instantiation import (CONDITIONS, CoverageConfig, PaletteConventionError,
                                            covered, instantiate, instantiate_to_coverage,
                                            sample_states)
 from ballbot_planner.procedural_maps import fill_box, lab_like_map, random_box_map
@@ -198,16 +198,18 @@ def test_palette_conventions_are_enforced():
     off_grid = make_policy("odd", "maneuver", (0, 0), (0.3, 0), (0, 0), 1.0)
     diagonal = make_policy("diag", "cruise", (0.5, 0.5), (0.5, 0.5), (0.5, 0.5), 1.0)
     room = empty_room(3.0, 3.0)
-    with pytest.raises(PaletteError, match="multiple of d"):
+    with pytest.raises(PaletteConventionError, match="multiple of d"):
         instantiate(SyntheticPalette([good, off_grid], []), room, config())
-    with pytest.raises(PaletteError, match="grid axis"):
+    with pytest.raises(PaletteConventionError, match="grid axis"):
         instantiate(SyntheticPalette([diagonal], []), room, config())
-    with pytest.raises(PaletteError, match="prepares entry"):
+    with pytest.raises(PaletteConventionError, match="prepares entry"):
         instantiate(SyntheticPalette([good], [(0, 1, 0)]), room, config())
     with pytest.raises(ValueError, match="halved"):
         instantiate(SyntheticPalette([good], []), room, config(), spacing=0.3)
     with pytest.raises(ValueError, match="multiple of cell_size"):
         config(cell_size=0.3)
+    with pytest.raises(PaletteConventionError, match="designed for d = 1.0"):
+        instantiate(SyntheticPalette([good], [], grid_step=1.0), room, config())
 
 
 def test_a_map_with_an_off_lattice_origin_and_resolution_is_handled():
@@ -221,3 +223,16 @@ def test_a_map_with_an_off_lattice_origin_and_resolution_is_handled():
     for n in range(lib.size):
         rc = lib.cells_of(n)
         assert not lib.grid.occupied[rc[:, 0], rc[:, 1]].any()
+
+
+def test_region_limits_the_start_points_not_the_domains():
+    pal = small_palette()
+    room = empty_room(6.0, 6.0)
+    whole = instantiate(pal, room, config())
+    part = instantiate(pal, room, config(), region=(2.0, 3.5, 2.0, 3.0))
+    assert part.origin[:, 0].min() >= 2.0 and part.origin[:, 0].max() <= 3.5
+    assert part.origin[:, 1].min() >= 2.0 and part.origin[:, 1].max() <= 3.0
+    inside = np.all((whole.origin >= [2.0, 2.0]) & (whole.origin <= [3.5, 3.0]), axis=1)
+    assert part.size == inside.sum()          # the same instances as on the whole map
+    with pytest.raises(ValueError, match="region"):
+        instantiate(pal, room, config(), region=(-5.0, 1.0, 0.0, 1.0))
