@@ -72,6 +72,52 @@ def test_trees_are_optimal_against_brute_force(cost):
             assert sum(graph.cost[cost][path[:-1]]) == pytest.approx(tree.cost_to_goal[node])
 
 
+def _all_simple_path_costs(graph, goal, valid, cost):
+    """Cheapest simple path to the goal from every valid node, by enumerating them all."""
+    best = np.full(graph.size, np.inf)
+    w = graph.cost[cost]
+
+    def walk(node, on_path, so_far):
+        if node == goal:
+            for n, c in on_path:
+                best[n] = min(best[n], so_far - c)
+            return
+        for nxt in graph.successors(node):
+            if valid[nxt] and all(nxt != n for n, _ in on_path):
+                walk(int(nxt), on_path + [(int(nxt), so_far + w[node])], so_far + w[node])
+
+    for start in np.flatnonzero(valid):
+        walk(int(start), [(int(start), 0.0)], 0.0)
+    best[goal] = 0.0
+    return best
+
+
+@pytest.mark.parametrize("cost", ["time", "length"])
+def test_trees_equal_exhaustive_search_on_small_subgraphs(lab, cost):
+    lib, graph = lab
+    rng = np.random.default_rng(5)
+    rest = np.flatnonzero(lib.kind() == "rest")
+    longest = 0
+    for _ in range(8):
+        goal = int(rng.choice(rest))
+        # a random backward-grown neighbourhood of the goal: many paths, some alternatives
+        valid = np.zeros(lib.size, bool)
+        valid[goal] = True
+        frontier = [goal]
+        while valid.sum() < 14 and frontier:
+            node = frontier.pop(int(rng.integers(len(frontier))))
+            for p in rng.permutation(graph.predecessors(node))[:3]:
+                if not valid[p]:
+                    valid[p] = True
+                    frontier.append(int(p))
+        tree = build_tree(graph, goal, valid, cost)
+        np.testing.assert_allclose(tree.cost_to_goal, _all_simple_path_costs(graph, goal, valid, cost),
+                                   rtol=1e-12, atol=1e-12)
+        assert np.isfinite(tree.cost_to_goal).sum() >= 10
+        longest = max(longest, max(len(tree.path(n)) for n in np.flatnonzero(valid)))
+    assert longest >= 4
+
+
 def test_goal_node_is_the_nearest_trim_whose_goal_set_holds_the_goal(lab):
     lib, graph = lab
     z = np.array([2.03, 1.98, 0.0, 0.0])
