@@ -19,9 +19,9 @@ palette. Per map:
 * ``scratch_tree_s``: a tree from scratch for the same obstacles in the same run, and
   ``update_speedup`` = scratch / update (medians);
 * ``scan_s``: integrating one 501-beam, 180-degree scan into the laser grid;
-* ``repair_thesis_s``: Alg. 5.3 + 5.4 exactly as written, for the same obstacles;
-* ``affected_nodes`` (nodes the default repair re-solves) and ``affected_nodes_thesis``
-  (|U| of Alg. 5.3), medians.
+* ``repair_thesis_s`` (Alg. 5.3 + 5.4 as written) and ``repair_tight_s`` (only the nodes
+  whose cost rises), for the same obstacles; ``affected_nodes`` (|U|) and
+  ``affected_nodes_tight``, medians.
 
 ``growth.<figure>.exponent`` is the slope of log(figure) against log(free area) from
 office20 to office50 (lab to office20 with --quick): 1 means linear in the area.
@@ -108,10 +108,11 @@ def _box_cells(grid, center):
 
 
 def _update_trials(planner: PolicyPlanner, trials: int, rng):
-    """Per trial of a box dropped on the route: (update s, scratch s, thesis repair s,
-    |affected| default, |U| thesis)."""
+    """Per trial of a box dropped on the route: (update s, scratch s, repair s of the
+    configured method, repair s of the other, re-solved nodes of each)."""
     lib, tree = planner.library, planner.tree
-    thesis = Replanner(planner.graph, planner.replanners[0].base, method="thesis")
+    other = Replanner(planner.graph, planner.replanners[0].base,
+                      method=next(m for m in Replanner.METHODS if m != planner.repair))
     starts = np.flatnonzero(np.isfinite(tree.cost_to_goal) & (lib.kind() == "rest"))
     starts = starts[starts != tree.goal]
     out = []
@@ -133,11 +134,12 @@ def _update_trials(planner: PolicyPlanner, trials: int, rng):
         build_tree(planner.graph, tree.goal, planner.valid, planner.cost)
         scratch = time.perf_counter() - t0
         t0 = time.perf_counter()
-        U = thesis.update(planner.valid).affected
-        repair_thesis = time.perf_counter() - t0
-        out.append((update, scratch, repair_thesis, report.repairs[0].affected.size, U.size))
+        U = other.update(planner.valid).affected
+        repair_other = time.perf_counter() - t0
+        out.append((update, scratch, report.repairs[0].seconds, repair_other,
+                    report.repairs[0].affected.size, U.size))
         planner.set_dynamic_obstacles(np.zeros(lib.grid.shape, bool))
-        thesis.update(planner.valid)
+        other.update(planner.valid)
     return out
 
 
@@ -155,15 +157,17 @@ def bench_map(name, grid, wanted, palette, palette_note, quick):
     runs = 3 if quick or name == "office50" else 7
     trials = 10 if quick else 30
     rng = np.random.default_rng(0)
-    cfg, rule, cost = PolicyPlanner.configuration()
-    build_s, planner = _median_time(lambda: PolicyPlanner(palette, grid, cfg, rule, cost), runs)
+    settings = PolicyPlanner.configuration()
+    build_s, planner = _median_time(lambda: PolicyPlanner(palette, grid, **settings), runs)
     lib, graph = planner.library, planner.graph
     goal = _goal(planner, np.asarray(wanted))
     tree_s, tree = _median_time(lambda: build_tree(graph, planner.tree.goal, cost=planner.cost),
                                 runs if name == "office50" else 50)
     trials_out = _update_trials(planner, trials, rng)
-    update, scratch, repair_thesis, affected, affected_thesis = (
-        statistics.median(t[k] for t in trials_out) for k in range(5))
+    update, scratch, repair_own, repair_other, affected_own, affected_other = (
+        statistics.median(t[k] for t in trials_out) for k in range(6))
+    other = next(m for m in ("thesis", "tight") if m != planner.repair)
+    repair = {planner.repair: (repair_own, affected_own), other: (repair_other, affected_other)}
     scan = _scan_time(planner, goal, 20)
     free_area = float((~lib.grid.occupied).sum()) * lib.grid.resolution ** 2
     reached = int(np.isfinite(tree.cost_to_goal).sum())
@@ -183,15 +187,18 @@ def bench_map(name, grid, wanted, palette, palette_note, quick):
         rec("tree_s", tree_s, "s", "lower", TARGETS["tree_s"] if lab else None,
             f"{reached} of {lib.size} nodes reach the goal; thesis 0.05 s"),
         rec("update_s", update, "s", "lower", TARGETS["update_s"] if lab else None,
-            f"median of {trials} boxes of {BOX} m on the route; thesis 0.01-0.05 s"),
+            f"median of {trials} boxes of {BOX} m on the route: cell look-up, node validity, "
+            f"{planner.repair} repair; thesis 0.01-0.05 s"),
         rec("scratch_tree_s", scratch, "s", "lower"),
         rec("update_speedup", scratch / update, "x", "higher", None,
             "from-scratch tree / repair, medians of the same trials"),
-        rec("repair_thesis_s", repair_thesis, "s", "lower", None,
+        rec("repair_thesis_s", repair["thesis"][0], "s", "lower", None,
             "Alg. 5.3 + 5.4 as written (U = base subtrees of the invalid nodes), same trials"),
-        rec("affected_nodes", affected, "count", "lower", None,
-            "nodes re-solved by the default repair (their cost rises)"),
-        rec("affected_nodes_thesis", affected_thesis, "count", "lower", None, "|U| of Alg. 5.3"),
+        rec("repair_tight_s", repair["tight"][0], "s", "lower", None,
+            "only the nodes whose cost rises re-solved, same trials"),
+        rec("affected_nodes", repair["thesis"][1], "count", "lower", None, "|U| of Alg. 5.3"),
+        rec("affected_nodes_tight", repair["tight"][1], "count", "lower", None,
+            "nodes whose cost rises"),
         rec("scan_s", scan, "s", "lower", None, "501 beams, 4 m returns, 0.1 m cells"),
     ]
     if lab:
@@ -227,7 +234,8 @@ def thesis_area_count(palette, note):
     floor = random_box_map(7.5, 7.5, 0, 0, resolution=0.05)
     for x0, y0 in ((1.0 + 2.0, 2.0 + 2.0), (2.0 + 2.0, 1.0 + 2.0)):
         fill_box(floor.occupied, floor.resolution, floor.origin, x0, y0, x0 + 0.5, y0 + 0.5)
-    lib = instantiate(palette, floor, PolicyPlanner.configuration()[0], region=(2.0, 5.5, 2.0, 5.5))
+    lib = instantiate(palette, floor, PolicyPlanner.configuration()["library_config"],
+                      region=(2.0, 5.5, 2.0, 5.5))
     return [{"metric": "lab_area.instances", "value": lib.size, "unit": "count", "target": None,
              "better": "higher", "note": f"{note}; start points in the 3.5 m x 3.5 m area with the "
              f"lab's obstacles, floor around it free; {lib.candidates} candidates; thesis 4521 "

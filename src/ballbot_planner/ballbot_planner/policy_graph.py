@@ -22,9 +22,8 @@ time (or distance) of running i and every policy after it until the goal node st
   tree is reset to the base tree and only U is re-solved, by Dijkstra over U with a
   virtual source joined to each valid node of U at the cost of its best valid successor
   outside U: exactly the costs a tree from scratch gives, in time proportional to U.
-  Beyond the thesis, the default narrows U to the nodes whose cost really rises (a node
-  of U that keeps another optimal successor keeps its cost), which on a lattice, full of
-  paths of equal cost, is a small part of U.
+  Beyond the thesis, ``method="tight"`` narrows U to the nodes whose cost really rises
+  (a node of U that keeps another optimal successor keeps its cost).
 * ``SurveillancePlan``: a cyclic list of goals through constant-velocity trims, one tree
   per goal, checked so that each goal's node reaches the next goal.
 
@@ -461,16 +460,15 @@ class RepairResult:
 class Replanner:
     """Dynamic replanning for one goal on top of a base tree (static map).
 
-    ``method="thesis"``: Alg. 5.3 (U = the base subtrees of the invalid nodes) and
-    Alg. 5.4 (Dijkstra over U). ``method="tight"`` (default): only the nodes whose cost
-    really rises are re-solved (``_TightEdges``); on a lattice most nodes of U have
-    another path of the same cost, so this touches far fewer. Both give the costs of a
-    tree from scratch.
+    ``method="thesis"`` (default): Alg. 5.3 (U = the base subtrees of the invalid nodes)
+    and Alg. 5.4 (Dijkstra over U). ``method="tight"``: only the nodes whose cost really
+    rises are re-solved (``_TightEdges``), fewer when many paths tie in cost, at the
+    price of a level-by-level search. Both give the costs of a tree from scratch.
     """
 
-    METHODS = ("tight", "thesis")
+    METHODS = ("thesis", "tight")
 
-    def __init__(self, graph: PolicyGraph, base: PolicyTree, method: str = "tight"):
+    def __init__(self, graph: PolicyGraph, base: PolicyTree, method: str = "thesis"):
         if method not in self.METHODS:
             raise ValueError(f"method must be one of {self.METHODS}, got {method!r}")
         self.graph = graph

@@ -52,30 +52,34 @@ class PolicyPlanner:
     """Library, graph, trees and laser grid for one palette on one map (module doc)."""
 
     def __init__(self, palette, grid, library_config: LibraryConfig, hysteresis: LaserHysteresis,
-                 cost: str = "time", spacing: float | None = None):
+                 cost: str = "time", spacing: float | None = None, repair: str = "thesis"):
         t0 = time.perf_counter()
         self.library: PolicyLibrary = instantiate(palette, grid, library_config, spacing)
         self.graph: PolicyGraph = build_graph(self.library)
         self.build_seconds = time.perf_counter() - t0
         self.laser = ScanOccupancy(self.library.grid, hysteresis)
         self.cost = cost
+        if repair not in Replanner.METHODS:
+            raise ValueError(f"repair must be one of {Replanner.METHODS}, got {repair!r}")
+        self.repair = repair
         self.blocked = np.zeros(self.library.size, np.int32)
         self.replanners: list[Replanner] = []
         self.surveillance: SurveillancePlan | None = None
 
     @staticmethod
-    def configuration(**library_overrides) -> tuple[LibraryConfig, LaserHysteresis, str]:
-        """(library config, laser rule, tree cost) from navigator.yaml and the robot."""
+    def configuration(**library_overrides) -> dict:
+        """Constructor keywords from navigator.yaml and the robot: ``library_config``,
+        ``hysteresis``, ``cost`` and ``repair``."""
         p = planner_config()
         rule = LaserHysteresis(**{k: int(p[f"laser_grid.{k}"]) for k in (
             "hit_weight", "miss_weight", "occupied_level", "free_level", "max_level")})
-        return LibraryConfig.from_config(p, **library_overrides), rule, str(p["tree.cost"])
+        return {"library_config": LibraryConfig.from_config(p, **library_overrides),
+                "hysteresis": rule, "cost": str(p["tree.cost"]), "repair": str(p["tree.repair"])}
 
     @classmethod
     def from_config(cls, palette, grid, **library_overrides) -> "PolicyPlanner":
         """With the defaults of navigator.yaml (and the robot's footprint radius)."""
-        config, rule, cost = cls.configuration(**library_overrides)
-        return cls(palette, grid, config, rule, cost=cost)
+        return cls(palette, grid, **cls.configuration(**library_overrides))
 
     # -- validity ----------------------------------------------------------------------
     @property
@@ -118,7 +122,7 @@ class PolicyPlanner:
         the tree for the current obstacles. GoalError says why a goal is refused."""
         node = goal_node(self.library, goal, valid=self.valid)
         base = build_tree(self.graph, node, cost=self.cost)
-        replanner = Replanner(self.graph, base)
+        replanner = Replanner(self.graph, base, self.repair)
         replanner.update(self.valid)
         self.replanners = [replanner]
         self.surveillance = None
@@ -129,7 +133,7 @@ class PolicyPlanner:
         plan = SurveillancePlan.build(self.graph, goals, valid=self.valid, cost=self.cost)
         self.replanners = []
         for k, node in enumerate(plan.goal_nodes):
-            replanner = Replanner(self.graph, build_tree(self.graph, node, cost=self.cost))
+            replanner = Replanner(self.graph, build_tree(self.graph, node, cost=self.cost), self.repair)
             replanner.update(self.valid)
             self.replanners.append(replanner)
             plan.trees[k] = replanner.tree

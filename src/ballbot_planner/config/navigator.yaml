@@ -19,6 +19,7 @@ navigator:
       seed: 0                      # sampling seed
     tree:
       cost: "time"                 # time: sum of policy durations (s); length: sum of path lengths (m)
+      repair: "thesis"             # thesis: re-solve U of Alg. 5.3; tight: only the nodes whose cost rises (same result)
     laser_grid:
       hit_weight: 2                # score added to the cell where a beam ends
       miss_weight: 1               # score removed from each cell a beam crosses
