@@ -158,6 +158,7 @@ def bench_map(name, grid, wanted, palette, palette_note, quick):
     trials = 10 if quick else 30
     rng = np.random.default_rng(0)
     settings = PolicyPlanner.configuration()
+    cfg = settings["library_config"]
     build_s, planner = _median_time(lambda: PolicyPlanner(palette, grid, **settings), runs)
     lib, graph = planner.library, planner.graph
     goal = _goal(planner, np.asarray(wanted))
