@@ -41,7 +41,7 @@ nav_msgs/OccupancyGrid, flat id ``row * cols + col`` on ``library.grid``.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 

@@ -49,7 +49,8 @@ COSTS = ("time", "length")
 
 class GoalError(ValueError):
     """A goal cannot be planned to; ``reason`` is one of ``not_finite``, ``outside_map``,
-    ``in_obstacle``, ``not_covered``, ``goal_invalid``, ``unreachable``."""
+    ``in_obstacle``, ``not_covered`` (no trim's goal set holds the goal), ``goal_invalid``,
+    ``unreachable`` (no path), ``start_not_covered`` (no start set holds the robot)."""
 
     def __init__(self, reason: str, message: str):
         super().__init__(message)

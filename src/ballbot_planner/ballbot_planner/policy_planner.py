@@ -167,6 +167,20 @@ class PolicyPlanner:
             return None
         return int(nodes[np.argmin(cost)])
 
+    def start_node(self, state, leg: int = 0) -> int:
+        """``best_start``, or GoalError: ``start_not_covered`` (no valid start set holds
+        the state: the backup controller's case) or ``unreachable`` (no path to the goal)."""
+        nodes = self.covering_nodes(state)
+        if nodes.size == 0:
+            raise GoalError("start_not_covered", f"no valid policy's start set holds the state "
+                                                 f"{np.round(np.asarray(state, float), 3).tolist()}")
+        node = self.best_start(state, leg)
+        if node is None:
+            raise GoalError("unreachable", f"none of the {nodes.size} policies that can start at "
+                                           f"{np.round(np.asarray(state, float)[:2], 3).tolist()} "
+                                           "reaches the goal")
+        return node
+
     def check_goal(self, goal) -> np.ndarray:
         """The goal state if it could be planned to (finite, on the map, clear)."""
         return check_goal_state(self.library, goal)

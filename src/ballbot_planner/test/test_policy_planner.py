@@ -52,6 +52,17 @@ def test_goal_start_and_next_to_goal(planner):
         steps += 1
     assert steps == len(tree.path(start)) - 1
     assert planner.best_start([3.4, 0.1, 0.0, 0.0]) is None      # no start set holds it
+    assert planner.start_node([1.0, 1.0, 0.02, -0.01]) == start
+    with pytest.raises(GoalError) as err:
+        planner.start_node([3.4, 0.1, 0.0, 0.0])
+    assert err.value.reason == "start_not_covered"
+    occ = np.zeros(planner.library.grid.shape, bool)    # an obstacle on the goal itself
+    fill_box(occ, 0.1, planner.library.grid.origin, 1.95, 1.95, 2.05, 2.05)
+    planner.set_dynamic_obstacles(occ)
+    assert not planner.valid[tree.goal] and planner.covering_nodes([1.0, 1.0, 0, 0]).size
+    with pytest.raises(GoalError) as err:
+        planner.start_node([1.0, 1.0, 0.0, 0.0])
+    assert err.value.reason == "unreachable"
     for goal, reason in [((np.inf, 0.0), "not_finite"), ((1.25, 2.25), "in_obstacle")]:
         with pytest.raises(GoalError) as err:
             planner.set_goal(goal)
