@@ -62,63 +62,6 @@ def _wrap(a):
     return (a + math.pi) % (2.0 * math.pi) - math.pi
 
 
-class Controllers:
-    """The control cores as the graph wires them (nodes' configuration files)."""
-
-    def __init__(self, planner):
-        from ballbot_common.node_params import node_defaults
-        from ballbot_control import lqr
-        from ballbot_control.balance import BalanceController
-        from ballbot_control.outer_loop import OuterLimits, OuterLoop
-        from ballbot_control.yaw import YawController, YawGains
-        from ballbot_dynamics import load_params
-
-        bc = node_defaults("ballbot_control", "balance_controller")
-        oc = node_defaults("ballbot_control", "outer_loop")
-        yc = node_defaults("ballbot_control", "yaw_controller")
-        params = load_params("ballbot_3d")
-        design = lqr.design("ballbot_3d", lqr.load_design(bc["design_file"]), DT,
-                            outer_lag=bool(bc["outer_loop_lag"]))
-        self.balance = BalanceController(design, params, bc["max_current"], bc["integral_limit"],
-                                         bc["friction_viscous"], bc["friction_coulomb"],
-                                         bc["friction_smoothing"], bc["use_feedforward"],
-                                         bc["friction_torque_smoothing"])
-        self.outer = OuterLoop(design, OuterLimits(
-            oc["max_lean"], oc["max_lean_trajectory"], oc["max_compensation"],
-            oc["max_position_error"], oc["max_velocity"], oc["max_accel"], oc["max_jerk"],
-            oc["velocity_gain"]), None)
-        self.yaw = YawController(YawGains.from_bandwidths(
-            params["I_zz"] + yc["extra_inertia"], yc["rate_bandwidth"], yc["angle_bandwidth"],
-            yc["kd_angle"], yc["max_rate"], yc["max_torque"]))
-        self.lag = bool(bc["outer_loop_lag"])
-        self.cmd_prev = None
-        self.heading = 0.0
-        self.planner = planner
-
-    def step(self, t, s):
-        from ballbot_control.balance import BodyState
-        cmd = self.outer.step(t, (s.x, s.y), (s.vx, s.vy), DT)
-        use = (self.cmd_prev if self.lag else cmd) or cmd
-        self.cmd_prev = cmd
-        currents = self.balance.step(BodyState(s.roll, s.pitch, s.roll_rate, s.pitch_rate,
-                                               s.theta_x_rate, s.theta_y_rate), use, DT)
-        return currents, self.yaw.step(s.yaw, s.yaw_rate, self.heading, DT)
-
-    def plan_move(self, t, start, goal, duration=MOVE_S):
-        """Follow a shape-planned rest-to-rest move from ``start`` to ``goal`` (odom)."""
-        from ballbot_control.outer_loop import Reference
-        from ballbot_planner.trajectories import Nonic
-
-        plan = self.planner.plan(Nonic(duration, np.asarray(start, float), np.asarray(goal, float)))
-        ang = np.zeros((plan.t.size, 2))
-        rat, acc = np.zeros_like(ang), np.zeros_like(ang)
-        for k, name in enumerate(plan.shape_names):
-            j = {"phi_x": 0, "phi_y": 1}[name]
-            ang[:, j], rat[:, j], acc[:, j] = plan.qs[:, k], plan.qsd[:, k], plan.qsdd[:, k]
-        self.outer.follow(Reference(plan.t, plan.position, plan.velocity, plan.acceleration,
-                                    ang, rat, acc), t)
-
-
 class DriftingOdometry:
     """The estimator's odometry integrated again with its heading drifting at
     ``drift`` rad/s: body-frame increments re-accumulated in a turning frame."""
@@ -143,27 +86,27 @@ class DriftingOdometry:
 
 
 class LocalizationRun:
-    """The simulated robot, its controllers and estimator, and the localizer core."""
+    """The simulated robot and its control stack in the one-process closed loop
+    (``ballbot_bringup.closed_loop``), the odometry as the localizer gets it (the
+    estimator with a ``radius_error`` and a ``heading_drift``) and the localizer core."""
 
     def __init__(self, seed=0, start=(0.5, 0.5, 0.0), radius_error=0.0, heading_drift=0.0,
                  follow_tilt=True, localizer_overrides=None, planner=None):
-        from ballbot_common.node_params import node_defaults
+        from ballbot_bringup.closed_loop import ClosedLoop, make_simulator, make_stack
         from ballbot_control.estimator import StateEstimator
+        from ballbot_dynamics.config import node_defaults
         from ballbot_dynamics.description import robot_geometry
-        from ballbot_hw_sim.simulator import Simulator, default_config
         from ballbot_localization.grid import Grid
         from ballbot_localization.localizer import Localizer, LocalizerConfig
 
-        cfg = default_config({"model": "ballbot_3d", "initial.x": start[0], "initial.y": start[1],
-                              "initial.yaw": start[2], "initial.legs_down": False, "seed": seed,
-                              "map": "lab"})
-        self.sim = Simulator(cfg)
-        ec = node_defaults("ballbot_control", "state_estimator")
+        self.sim = make_simulator("ballbot_3d", RATE, seed, True, x=start[0], y=start[1],
+                                  yaw=start[2], overrides={"map": "lab"}, laser=True)
+        self.loop = ClosedLoop(self.sim, make_stack(self.sim))
         self.geometry = robot_geometry("ballbot_3d")
-        self._estimator = lambda: StateEstimator(self.geometry.ball_radius * (1.0 + radius_error),
-                                                 ec["velocity_filter_tau"], ec["rate_filter_tau"],
-                                                 ec["yaw_rate_from_gyro"])
-        self.est = self._estimator()
+        r = self.geometry.ball_radius * (1.0 + radius_error)
+        ec = node_defaults("ballbot_control", "state_estimator")
+        self.est = StateEstimator(r, ec["velocity_filter_tau"], ec["rate_filter_tau"],
+                                  ec["yaw_rate_from_gyro"])
         self.odometry = DriftingOdometry(heading_drift)
         lp = {**node_defaults("ballbot_localization", "localizer"), "seed": seed,
               **(localizer_overrides or {})}
@@ -172,21 +115,24 @@ class LocalizationRun:
         self.loc.set_map(Grid(g.data, g.resolution, g.origin))
         self.loc.set_initial_pose(*start)
         self.follow_tilt = follow_tilt
-        self._planner = planner
-        self.ctl = Controllers(planner)
+        self.planner = planner
         self.t = 0.0
         self.reset_ns = None
         self.log = []                       # (t, truth x, y, heading, est x, y, yaw)
         self.replay = []                    # (stamp, odometry, scan, laser pose) per scan
         self.state = None
         self._restarted = False
+        self.loop.stack.request_mode("navigate")
         self._measure()
-        self.ctl.outer.keep_station((self.state.x, self.state.y))
+
+    @property
+    def stack(self):
+        return self.loop.stack
 
     # ---------------------------------------------------------------- loop
     def _measure(self):
         from ballbot_localization.likelihood_field import Scan
-        m = self.sim.measurement
+        m = self.loop.measurement
         joints = {n: (float(p), float(v)) for n, p, v in
                   zip(m.joint_names, m.joint_position, m.joint_velocity)}
         s = self.est.update(m.stamp_ns, m.imu.orientation, m.imu.angular_velocity, joints,
@@ -220,16 +166,20 @@ class LocalizationRun:
 
     def run(self, seconds: float) -> None:
         for _ in range(int(round(seconds * RATE))):
-            currents, tau = self.ctl.step(self.t, self.state)
-            self.sim.set_ball_currents(currents)
-            self.sim.set_yaw_torque(tau)
-            self.sim.step_control()
+            self.loop.step()
             self.t += DT
             self._measure()
             if self.sim.status == "fallen":
                 raise RuntimeError(f"the robot fell at t = {self.t:.2f} s")
 
     # ---------------------------------------------------------------- what a user does
+    def _follow(self, start, goal, duration):
+        """A shape-planned rest-to-rest move (odom) for the outer loop."""
+        from ballbot_bringup.experiments import reference_of_plan
+        from ballbot_planner.trajectories import Nonic
+        plan = self.planner.plan(Nonic(duration, np.asarray(start, float), np.asarray(goal, float)))
+        self.stack.follow(reference_of_plan(plan))
+
     def map_pose(self):
         """The robot in the map as the localizer has it (x, y, heading)."""
         return self.log[-1][4:7]
@@ -238,16 +188,17 @@ class LocalizationRun:
         """Move to map (x, y) (and turn to a map heading) through the localizer's map -> odom."""
         m2o = self.loc.map_to_odom
         goal = m2o.inverse().apply([x, y, 0.0])[:2]
+        s = self.stack.estimator.core.state
         if heading is not None:
-            self.ctl.heading = self.state.yaw + _wrap(heading - m2o.yaw - self.state.yaw)
-        self.ctl.plan_move(self.t, (self.state.x, self.state.y), goal, duration)
+            self.stack.set_heading(s.yaw + _wrap(heading - m2o.yaw - s.yaw))
+        self._follow((s.x, s.y), goal, duration)
         self.run(duration + 1.0)
 
     def hop(self, dx: float, dy: float, dyaw: float = 0.0, duration: float = 3.0):
         """A planned move by (dx, dy) in odom and a turn by dyaw (rad)."""
-        start = (self.state.x, self.state.y)
-        self.ctl.heading = self.state.yaw + dyaw
-        self.ctl.plan_move(self.t, start, (start[0] + dx, start[1] + dy), duration)
+        s = self.stack.estimator.core.state
+        self.stack.set_heading(s.yaw + dyaw)
+        self._follow((s.x, s.y), (s.x + dx, s.y + dy), duration)
         self.run(duration + 0.5)
 
     def push(self, fx: float, fy: float, duration: float = 0.2) -> None:
@@ -256,17 +207,13 @@ class LocalizationRun:
             raise RuntimeError(result.message)
 
     def kidnap(self, x: float, y: float, yaw: float, tell: bool) -> None:
-        """``hw_sim/reset`` to (x, y, yaw), balancing; the estimator re-anchors odom at
+        """``hw_sim/reset`` to (x, y, yaw), balancing; the estimators re-anchor odom at
         the first tick after it and the controllers start over (as in the graph)."""
-        result = self.sim.reset(x, y, yaw, legs_down=False)
-        if not result.accepted:
-            raise RuntimeError(result.message)
-        self.reset_ns = self.sim.stamp_ns + self.sim.control_period_ns
+        from ballbot_bringup.closed_loop import Reset
+        self.loop.apply(Reset(x, y, yaw))
+        self.reset_ns = self.loop.reset_ns[0]
         self._restarted = True
-        self.ctl = Controllers(self._planner)     # odom restarts at the reset pose
-        self.ctl.outer.keep_station((0.0, 0.0))
-        self.run(DT)                              # the estimator re-anchors here
-        self.ctl.heading = self.state.yaw
+        self.run(DT)                              # the odometry re-anchors here
         if tell:
             self.loc.request_global_localization()
 
@@ -408,7 +355,7 @@ def _kidnap_records(mode: str, results) -> list[dict]:
 # ------------------------------------------------------------------------- cost
 def update_cost(replay, particles: int = 500, seed: int = 0) -> dict:
     """Replays recorded scans and odometry through a fixed-size filter."""
-    from ballbot_common.node_params import node_defaults
+    from ballbot_dynamics.config import node_defaults
     from ballbot_hw_sim.maps import load_map
     from ballbot_localization.grid import Grid
     from ballbot_localization.localizer import Localizer, LocalizerConfig

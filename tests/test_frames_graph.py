@@ -81,16 +81,11 @@ def _navigator_installed() -> bool:
 
 
 def _start_graph(harness):
-    specs, _ = descriptions.describe("sim", {"lockstep": "true", "pace": "1"})
-    hw = next(s for s in specs if s.name == "hw_sim")
-    specs = [descriptions.with_params(hw, START) if s is hw else s for s in specs]
-    specs += [
-        descriptions.with_params(descriptions.NodeSpec("ballbot_localization", "frame_publisher"),
-                                 {"use_sim_time": True}),
-        descriptions.with_params(descriptions.NodeSpec("ballbot_localization", "localizer"), {
-            "use_sim_time": True, "initial_pose.set": True, "initial_pose.x": START["initial.x"],
-            "initial_pose.y": START["initial.y"], "initial_pose.yaw": START["initial.yaw"]}),
-    ]
+    specs, _ = descriptions.describe("sim", {"compose": "false"})
+    extra = {"hw_sim": START, "localizer": {
+        "initial_pose.x": START["initial.x"], "initial_pose.y": START["initial.y"],
+        "initial_pose.yaw": START["initial.yaw"]}}
+    specs = [descriptions.with_params(s, extra.get(s.name, {})) for s in specs]
     for spec in specs:
         harness.start_command(spec.name, node_argv(spec))
     return [s.name for s in specs]

@@ -205,7 +205,7 @@ def closed_loop(plan, duration: float, settle: float = 0.5, rate: float = 200.0,
     log = simulate(t_start + duration + settle, sim=sim, record_physics=True, friction=friction,
                    events=[(0.0, Mode("navigate")), (t_start, Follow(reference_of_plan(plan)))])
     params = load_params("ballbot_3d")
-    limit = sim.config.drive.max_current
+    limit = sim.robot.drive_max_current
     torque = np.array([drive.currents_to_ball_torques(np.clip(c, -limit, limit), params)
                        for c in log.currents])
     ph = log.physics

@@ -134,8 +134,18 @@ def _graph(model: str, arms: bool, options: dict[str, Any]) -> list[NodeSpec]:
     nodes += [NodeSpec("ballbot_control", exe, {"control_rate": rate, "model": model}, **hosted)
               for exe in controllers]
     nodes += [NodeSpec("ballbot_hw_sim", "map_server", {"map": options["map"]}),
-              NodeSpec("ballbot_planner", "shape_planner", {})]
+              NodeSpec("ballbot_planner", "shape_planner", {}),
+              NodeSpec("ballbot_localization", "frame_publisher", {"model": model}),
+              NodeSpec("ballbot_localization", "localizer", _initial_pose())]
     return nodes
+
+
+def _initial_pose() -> dict:
+    """The localizer starts about the simulator's initial pose (hw_sim's config)."""
+    from ballbot_dynamics.config import node_defaults
+    hw = node_defaults("ballbot_hw_sim", "hw_sim")
+    return {"initial_pose.set": True, "initial_pose.x": hw["initial.x"],
+            "initial_pose.y": hw["initial.y"], "initial_pose.yaw": hw["initial.yaw"]}
 
 
 #: name -> (one-line help, builder(options) -> nodes)

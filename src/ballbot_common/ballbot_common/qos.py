@@ -9,14 +9,15 @@
   the controllers' answer to every tick, so no tick may be lost.
 * ``CONTROL``: states and commands (``ballbot_state``, ``odom``, ``*_cmd``, ``cmd_vel``,
   references, ground truth): reliable, keep last 10.
+* ``TF``: ``/tf``, as tf2_ros's broadcasters and listeners (reliable, keep last 100).
 * ``LATCHED``: state that late joiners need (``mode``, ``hw_sim/status``, ``map``,
-  ``robot_description``): reliable, transient local, keep last 1.
+  ``robot_description``, ``/tf_static``, ``localization/pose``): reliable, transient local, keep last 1.
 """
 from __future__ import annotations
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-__all__ = ["SENSOR", "SENSOR_LOCKSTEP", "CONTROL", "LATCHED", "sensor_profile"]
+__all__ = ["SENSOR", "SENSOR_LOCKSTEP", "CONTROL", "TF", "LATCHED", "sensor_profile"]
 
 SENSOR = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5,
                     reliability=ReliabilityPolicy.BEST_EFFORT,
@@ -27,6 +28,8 @@ SENSOR_LOCKSTEP = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
 CONTROL = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                      reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.VOLATILE)
+TF = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+                reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
 LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                      reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)

@@ -1,9 +1,9 @@
 """The robot description: geometry of the ballbot and its URDF, generated (ROS-free).
 
 One source of truth: the URDF is built from the model parameters (``load_params``:
-ball radius, masses, inertias, body CoM height, arm geometry), the hardware numbers
-(legs, sensor mounts, joint limits; ``hardware_parameters``) and the shell shape of
-``config/robot_description.yaml``. Nothing here is typed twice.
+ball radius, masses, inertias, body CoM height, arm geometry), the robot description
+(``load_robot``: legs, sensor mounts, joint and actuator limits, config/robot.yaml) and
+the shell shape of ``config/robot_description.yaml``. Nothing here is typed twice.
 
 Links and joints (REP-120; the joint names are those of ``joint_states``):
 
@@ -21,9 +21,9 @@ Links and joints (REP-120; the joint names are those of ``joint_states``):
   (ball centre x = r (theta_x + phi_y), y = r (theta_y - phi_x)). Two successive
   rotations only draw the ball's spin; it is a sphere either way.
 * ``leg_i_mount`` (fixed) places the screw frame ``leg_i_screw`` at the attachment
-  point a_i with z up the screw (-d_i, see ballbot_hw_sim.legs); ``leg_i`` (prismatic
+  point a_i with z up the screw (-d_i, see ballbot_dynamics.legs); ``leg_i`` (prismatic
   along -z, 0 = retracted .. ``max_length``) moves ``leg_i_hoof``, the hoof, to
-  a_i + s_i d_i.
+  a_i + s_i d_i (ballbot_dynamics.legs).
 * with arms (``ballbot_3d_arms``): ``arm_<side>_1`` (revolute about -y at the shoulder
   (0, +-d_y, d_z)) and ``arm_<side>_2`` (about the swung x) give the arm frame
   A = Ry(-a1) Rx(a2) of the model; the arm points along -z of ``arm_<side>_link`` to
@@ -37,8 +37,9 @@ from dataclasses import dataclass, field
 
 from .config import load_yaml
 from .params import load_params
+from .robot import load_robot
 
-__all__ = ["LegMounts", "RobotGeometry", "hardware_parameters", "robot_geometry", "urdf",
+__all__ = ["LegMounts", "RobotGeometry", "robot_geometry", "urdf",
            "DESCRIBED_MODELS", "BASE_LINK", "BASE_FOOTPRINT", "IMU_LINK", "LASER_LINK",
            "JOINT_NAMES", "ARM_JOINT_NAMES"]
 
@@ -46,39 +47,6 @@ DESCRIBED_MODELS = ("ballbot_3d", "ballbot_3d_arms")
 BASE_LINK, BASE_FOOTPRINT, IMU_LINK, LASER_LINK = "base_link", "base_footprint", "imu_link", "laser"
 JOINT_NAMES = ("ball_x", "ball_y", "yaw", "leg_1", "leg_2", "leg_3")
 ARM_JOINT_NAMES = ("arm_left_1", "arm_left_2", "arm_right_1", "arm_right_2")
-
-#: hardware parameter keys the description reads (``hardware_parameters``)
-HARDWARE_KEYS = ("legs.azimuths", "legs.attach_radius", "legs.attach_height", "legs.splay",
-                 "legs.max_length", "legs.max_speed", "legs.stall_force", "imu.height",
-                 "laser.forward", "laser.height", "arms.lower", "arms.upper", "arms.max_torque",
-                 "yaw.max_torque")
-
-
-def _flatten(tree: dict, prefix: str = "") -> dict:
-    out = {}
-    for key, value in tree.items():
-        if isinstance(value, dict):
-            out.update(_flatten(value, f"{prefix}{key}."))
-        else:
-            out[f"{prefix}{key}"] = value
-    return out
-
-
-def hardware_parameters() -> dict:
-    """The hardware numbers of the description that are not model parameters (legs,
-    sensor mounts, joint limits): ``HARDWARE_KEYS`` -> value.
-
-    They are read from ballbot_hw_sim's ``config/hw_sim.yaml`` (``legs.*``, ``imu.*``,
-    ``laser.*``, ``arms.*``) until they move into this package; this function is the one
-    place that knows where they live.
-    """
-    doc = load_yaml("ballbot_hw_sim", "hw_sim.yaml")
-    flat = _flatten(doc["hw_sim"]["ros__parameters"])
-    missing = [k for k in HARDWARE_KEYS if k not in flat]
-    if missing:
-        raise KeyError(f"hardware parameters missing from hw_sim.yaml: {missing}")
-    return {k: flat[k] for k in HARDWARE_KEYS}
-
 
 @dataclass(frozen=True)
 class LegMounts:
@@ -110,6 +78,8 @@ class RobotGeometry:
     arm_upper: tuple
     arm_max_torque: float      # N m
     yaw_max_torque: float      # N m
+    body_radius: float         # m
+    body_height: float         # m, top of the body above the floor
     shape: dict = field(default_factory=dict)
 
     @property
@@ -138,18 +108,14 @@ def robot_geometry(model: str = "ballbot_3d") -> RobotGeometry:
     if model not in DESCRIBED_MODELS:
         raise ValueError(f"no robot description for model {model!r}; expected one of "
                          f"{list(DESCRIBED_MODELS)}")
-    hw = hardware_parameters()
-    legs = LegMounts(tuple(float(a) for a in hw["legs.azimuths"]), float(hw["legs.attach_radius"]),
-                     float(hw["legs.attach_height"]), float(hw["legs.splay"]),
-                     float(hw["legs.max_length"]), float(hw["legs.max_speed"]),
-                     float(hw["legs.stall_force"]))
-    if len(legs.azimuths) != 3:
-        raise ValueError(f"legs.azimuths: three legs expected, got {legs.azimuths}")
-    return RobotGeometry(model, dict(load_params(model)), legs, float(hw["imu.height"]),
-                         float(hw["laser.forward"]), float(hw["laser.height"]),
-                         tuple(float(v) for v in hw["arms.lower"]),
-                         tuple(float(v) for v in hw["arms.upper"]),
-                         float(hw["arms.max_torque"]), float(hw["yaw.max_torque"]),
+    robot = load_robot(model)
+    g = robot.legs
+    legs = LegMounts(g.azimuths, g.attach_radius, g.attach_height, g.splay, g.max_length,
+                     robot.leg_max_speed, robot.leg_stall_force)
+    return RobotGeometry(model, dict(load_params(model)), legs, robot.imu_height,
+                         robot.laser_forward, robot.laser_height, robot.arm_lower,
+                         robot.arm_upper, robot.arm_max_torque, robot.yaw_max_torque,
+                         robot.body_radius, robot.body_height,
                          load_yaml("ballbot_dynamics", "robot_description.yaml"))
 
 
@@ -215,7 +181,7 @@ def urdf(model: str = "ballbot_3d", geometry: RobotGeometry | None = None) -> st
     g = geometry or robot_geometry(model)
     p, s, r = g.params, g.shape, g.ball_radius
     u = _Urdf("ballbot_arms" if g.has_arms else "ballbot")
-    body_r, top, bottom = float(s["body"]["radius"]), float(s["body"]["top"]), float(s["body"]["bottom"])
+    body_r, top, bottom = g.body_radius, g.body_height, float(s["body"]["bottom"])
     body_len = top - r - bottom
     if body_len <= 0:
         raise ValueError("robot_description.yaml: body top must be above the ball and its bottom")

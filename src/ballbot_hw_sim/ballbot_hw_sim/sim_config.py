@@ -4,7 +4,8 @@
 (``ballbot_dynamics.config``) and applies overrides given by their parameter names
 (``{"control_rate": 500, "imu.gyro_noise": 0.0}``); ``SimConfig.from_params`` builds
 the same from the values a ROS node declared. The robot's geometry (legs, sensor
-mounts) is not here: it is the robot description's (``ballbot_dynamics.robot``).
+mounts) and actuator limits are not here: they are the robot description's
+(``ballbot_dynamics.robot``).
 """
 from __future__ import annotations
 
@@ -38,13 +39,11 @@ class InitialState:
 
 @dataclass(frozen=True)
 class DriveConfig:
-    max_current: float          # A, per roller motor amplifier
     body_reaction: bool         # apply the drive's second-order body-row reaction
 
 
 @dataclass(frozen=True)
 class YawDriveConfig:
-    max_torque: float           # N m
     viscous: float              # N m s/rad, bearing
     coulomb: float              # N m
     smoothing: float            # rad/s, tanh width of the Coulomb term
@@ -52,8 +51,6 @@ class YawDriveConfig:
 
 @dataclass(frozen=True)
 class LegDriveConfig:
-    max_speed: float            # m/s, screw speed limit
-    stall_force: float          # N, an extending screw stalls at this hoof force
     stiffness: float            # N/m, hoof/floor contact spring
     damping: float              # N s/m
     switch_travel: float        # m, a hoof switch closes within this of the floor
@@ -62,9 +59,6 @@ class LegDriveConfig:
 
 @dataclass(frozen=True)
 class ArmJointConfig:
-    lower: tuple                # rad, arm_left_1, arm_left_2, arm_right_1, arm_right_2
-    upper: tuple                # rad
-    max_torque: float           # N m per joint
     limit_stiffness: float      # N m/rad, joint-limit stop
     limit_damping: float        # N m s/rad
 
@@ -131,12 +125,9 @@ class SimConfig:
             fail("laser.angle_max", "must exceed laser.angle_min")
         if not 0 < self.safety.fall_angle < math.pi / 2:
             fail("safety.fall_angle", "must be in (0, pi/2)")
-        for name in ("arms.lower", "arms.upper", "imu.orientation_bias", "imu.gyro_bias",
-                     "imu.accel_bias"):
-            group, key = name.split(".")
-            n = 4 if group == "arms" else 3
-            if len(getattr(getattr(self, group), key)) != n:
-                fail(name, f"must have {n} entries")
+        for name in ("orientation_bias", "gyro_bias", "accel_bias"):
+            if len(getattr(self.imu, name)) != 3:
+                fail(f"imu.{name}", "must have 3 entries")
 
     @classmethod
     def from_params(cls, params: Mapping[str, Any]) -> "SimConfig":

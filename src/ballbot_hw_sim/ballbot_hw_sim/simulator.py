@@ -10,13 +10,14 @@ the reset yaw ``yaw0`` (the drive unit does not yaw). The map-frame ball centre 
 ``(x0, y0) + Rz(yaw0) c(q)``; the body's heading is ``yaw0 + psi``.
 
 Commands (validated; refused ones are never integrated, see ``CommandResult``):
-* ball motor currents (4, A) [x_pos, x_neg, y_pos, y_neg], saturated at ``max_current``,
+* ball motor currents (4, A) [x_pos, x_neg, y_pos, y_neg], saturated at the drive's
+  ``max_current`` (the actuator limits are the robot description's, ``load_robot``),
   mapped by ``ballbot_dynamics.drive``: pair torques tau = K_t (i_a + i_b) / 2, generalized
   forces [J, J_phi]^T tau (``drive_jacobian_full``; the J_phi body-row part only with
   ``drive.body_reaction``);
-* yaw torque (N m), saturated at ``yaw.max_torque``;
-* leg speeds (3, m/s), saturated at ``legs.max_speed``;
-* arm torques (by joint name, N m), saturated at ``arms.max_torque``.
+* yaw torque (N m), saturated at the yaw motor's ``max_torque``;
+* leg speeds (3, m/s), saturated at the screws' ``max_speed``;
+* arm torques (by joint name, N m), saturated at the joints' ``max_torque``.
 
 Safety: the watchdog fires when no valid ball command arrived for ``watchdog_timeout``
 (simulated): all motors off, the legs deploy (extend at ``deploy_speed`` until their
@@ -112,8 +113,8 @@ class Simulator:
         plant_cfg = PlantConfig(
             friction=cfg.friction, yaw_viscous=cfg.yaw.viscous, yaw_coulomb=cfg.yaw.coulomb,
             yaw_smoothing=cfg.yaw.smoothing, leg_stiffness=cfg.legs.stiffness,
-            leg_damping=cfg.legs.damping, leg_stall_force=cfg.legs.stall_force,
-            arm_lower=cfg.arms.lower, arm_upper=cfg.arms.upper,
+            leg_damping=cfg.legs.damping, leg_stall_force=self.robot.leg_stall_force,
+            arm_lower=self.robot.arm_lower, arm_upper=self.robot.arm_upper,
             arm_limit_stiffness=cfg.arms.limit_stiffness,
             arm_limit_damping=cfg.arms.limit_damping)
         self.plant = Plant(self.model, self.leg_geometry, plant_cfg, self.dt)
@@ -338,7 +339,7 @@ class Simulator:
             return self._refuse(f"ball_motor_cmd refused: expected 4 currents, got {arr.size}")
         if not np.all(np.isfinite(arr)):
             return self._refuse(f"ball_motor_cmd refused: non-finite currents {arr.tolist()}")
-        self.currents, sat = self._saturate(arr, self.config.drive.max_current,
+        self.currents, sat = self._saturate(arr, self.robot.drive_max_current,
                                             "ball_motor_cmd currents")
         self.last_ball_cmd_tick = self.tick
         if self.watchdog and not self.fallen:
@@ -353,7 +354,7 @@ class Simulator:
             return self._refuse(f"yaw_cmd refused: not a number: {torque!r}")
         if not math.isfinite(value):
             return self._refuse(f"yaw_cmd refused: non-finite torque {torque!r}")
-        limit = self.config.yaw.max_torque
+        limit = self.robot.yaw_max_torque
         sat = abs(value) > limit
         if sat:
             self._event("warn", f"yaw_cmd torque saturated at +-{limit:g}: {value!r}")
@@ -367,7 +368,7 @@ class Simulator:
             return self._refuse(f"leg_cmd refused: not numbers: {velocities!r}")
         if arr.size != 3 or not np.all(np.isfinite(arr)):
             return self._refuse(f"leg_cmd refused: expected 3 finite speeds, got {arr.tolist()}")
-        self.v_leg, sat = self._saturate(arr, self.config.legs.max_speed, "leg_cmd speeds")
+        self.v_leg, sat = self._saturate(arr, self.robot.leg_max_speed, "leg_cmd speeds")
         return CommandResult(True, sat)
 
     def set_arm_torques(self, names: Sequence[str], efforts: Sequence[float]) -> CommandResult:
@@ -385,7 +386,7 @@ class Simulator:
             return self._refuse(f"arm_cmd refused: unknown or repeated joints {names}")
         if not np.all(np.isfinite(arr)):
             return self._refuse(f"arm_cmd refused: non-finite efforts {arr.tolist()}")
-        arr, sat = self._saturate(arr, self.config.arms.max_torque, "arm_cmd efforts")
+        arr, sat = self._saturate(arr, self.robot.arm_max_torque, "arm_cmd efforts")
         torque = self.arm_torque.copy()
         for nm, value in zip(names, arr):
             torque[ARM_JOINTS.index(nm)] = value

@@ -28,30 +28,18 @@ hw_sim:
       roll: 0.0
       pitch: 0.0
       legs_down: true
-    drive:
-      max_current: 20.0          # A, per roller motor amplifier limit (assumed)
+    drive:                       # actuator limits: the robot's (ballbot_dynamics robot.yaml)
       body_reaction: true        # apply the drive's second-order reaction on the body rows
     yaw:
-      max_torque: 10.0           # N m, yaw drive motor (assumed)
       viscous: 0.2               # N m s/rad, bearing friction (assumed)
       coulomb: 0.1               # N m (assumed)
       smoothing: 0.01            # rad/s, tanh width of the yaw Coulomb term
     legs:                        # the leg geometry is the robot's (ballbot_dynamics robot.yaml)
-      max_speed: 0.1             # m/s, screw speed limit (assumed)
-      stall_force: 200.0         # N, hoof spring force at which an extending screw motor stalls (assumed;
-                                 # three stalled legs then carry about the robot's weight)
       stiffness: 200000.0        # N/m, hoof/floor contact spring
       damping: 4000.0            # N s/m, hoof/floor contact damper
       switch_travel: 0.001       # m, hoof switch closes within this of the floor
       deploy_speed: 0.1          # m/s, watchdog leg deployment speed
-    arms:
-      # rad, joint limits of arm_left_1, arm_left_2, arm_right_1, arm_right_2 (assumed):
-      # joint 1 swings forward (+) and back, joint 2 towards +y for both arms (outwards
-      # for the left, inwards for the right); kept clear of joint 2 = +-pi/2, where
-      # the point-mass arm model's mass matrix becomes singular.
-      lower: [-1.0, -0.3, -1.0, -1.3]
-      upper: [2.0, 1.3, 2.0, 0.3]
-      max_torque: 20.0           # N m per joint (assumed)
+    arms:                        # joint limits and torque limit: the robot's (robot.yaml)
       limit_stiffness: 500.0     # N m/rad, joint-limit stop
       limit_damping: 20.0        # N m s/rad
     safety:

@@ -49,7 +49,7 @@ def test_arm_commands_and_limits():
         m = sim.step_control()
     arms = sim.ground_truth()["arms"]
     assert arms[0] > 1.5                                     # swung forward ...
-    assert arms[0] < sim.config.arms.upper[0] + 0.1   # ... but held by its limit
+    assert arms[0] < sim.robot.arm_upper[0] + 0.1   # ... but held by its limit
     assert m.joint_names[-4:] == ["arm_left_1", "arm_left_2", "arm_right_1", "arm_right_2"]
 
 

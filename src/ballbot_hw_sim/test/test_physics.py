@@ -214,7 +214,7 @@ def test_legs_retract_stall_at_body_and_lift_robot_off():
             break
     assert np.allclose(sim.leg_positions, 0.0)
     assert not sim.hoof_contact.any()
-    assert np.allclose(sim.v_leg, -sim.config.legs.max_speed)
+    assert np.allclose(sim.v_leg, -sim.robot.leg_max_speed)
 
 
 def test_legs_adjust_with_k_leg_sets_the_tilt():
@@ -244,7 +244,7 @@ def test_extending_leg_stalls_at_stall_force():
     alone clamps the body between the legs and the ball (which the model keeps on
     the floor), so the excess over the robot's weight is reported."""
     sim = make(**{"initial.legs_down": True})
-    stall = sim.config.legs.stall_force
+    stall = sim.robot.leg_stall_force
     s0 = sim.leg_positions[0]
     history = []
     for _ in range(int(2.0 * sim.control_rate)):

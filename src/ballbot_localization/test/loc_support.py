@@ -1,11 +1,12 @@
 """Helpers of the localization tests: the simulator's laser on the lab map, pose errors, paths."""
 import math
 
+from ballbot_dynamics.robot import load_robot
 from ballbot_localization.grid import Grid
 from ballbot_localization.likelihood_field import Scan
 
-#: the laser in base_footprint when the body is upright (hw_sim.yaml laser.forward)
-LASER_FORWARD = 0.2
+#: the laser in base_footprint when the body is upright (the robot description)
+LASER_FORWARD = load_robot().laser_forward
 
 
 def load_lab():
@@ -19,8 +20,10 @@ class LabLaser:
     """The simulator's ray-cast laser on a map, as the robot at a pose would see it."""
 
     def __init__(self, occupancy_map, noise=0.01, seed=1):
-        from ballbot_hw_sim.laser import Laser, LaserConfig
-        self.config = LaserConfig(noise=noise)
+        import dataclasses
+        from ballbot_hw_sim.laser import Laser
+        from ballbot_hw_sim.sim_config import sim_config
+        self.config = dataclasses.replace(sim_config().laser, noise=noise)
         self.laser = Laser(self.config, occupancy_map, seed=seed)
 
     def scan(self, pose, forward=LASER_FORWARD) -> Scan:

@@ -63,9 +63,10 @@ def test_frames_put_the_laser_and_imu_where_the_simulator_has_them():
     position the simulator ray-casts from, and base_link's orientation is the IMU's
     (R_wb = Rz(yaw0) Ry(pitch) Rx(roll) Rz(psi)), at a reset heading and a lean."""
     from ballbot_hw_sim.sensors import rot_z
-    from ballbot_hw_sim.simulator import Simulator, default_config
+    from ballbot_hw_sim.sim_config import sim_config
+    from ballbot_hw_sim.simulator import Simulator
 
-    sim = Simulator(default_config({"imu.orientation_noise": 0.0, "imu.gyro_noise": 0.0,
+    sim = Simulator(sim_config({"imu.orientation_noise": 0.0, "imu.gyro_noise": 0.0,
                                     "imu.accel_noise": 0.0}), load_grid=False)
     sim.reset(1.2, 0.7, 0.9, roll=0.06, pitch=-0.09, legs_down=False)
     sim.X[sim.plant.i_psi] = 0.5            # the body turned on the drive unit

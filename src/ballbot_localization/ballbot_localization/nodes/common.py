@@ -1,35 +1,18 @@
-"""Message conversions and QoS shared by the ballbot_localization nodes (rclpy)."""
+"""Message conversions shared by the ballbot_localization nodes (rclpy)."""
 from __future__ import annotations
 
 import math
 
-from builtin_interfaces.msg import Time
 from geometry_msgs.msg import TransformStamped
 from rclpy.clock import Clock, ClockType
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
+from ballbot_common.stamps import stamp_ns, to_stamp as ns_to_stamp  # noqa: F401
+from ballbot_dynamics.config import in_range, non_negative, positive  # noqa: F401
 from ballbot_dynamics.transforms import Transform
 
 PACKAGE = "ballbot_localization"
 
-#: /tf, as tf2_ros's TransformBroadcaster and TransformListener
-TF_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
-                    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
-#: /tf_static and robot_description: latched for late joiners
-LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                         reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
-#: sensor and state streams
-STREAM_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
-                        reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
-
-
-def stamp_ns(stamp) -> int:
-    return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
-
-
-def ns_to_stamp(ns: int) -> Time:
-    return Time(sec=int(ns // 1_000_000_000), nanosec=int(ns % 1_000_000_000))
+in_unit_interval = in_range(0.0, 1.0)
 
 
 def to_transform(msg) -> Transform:
@@ -57,18 +40,6 @@ def yaw_of(q) -> float:
 def steady_timer(node, period: float, callback):
     """A wall-clock timer (independent of use_sim_time)."""
     return node.create_timer(period, callback, clock=Clock(clock_type=ClockType.STEADY_TIME))
-
-
-def positive(v):
-    return True if v > 0 else "must be > 0"
-
-
-def non_negative(v):
-    return True if v >= 0 else "must be >= 0"
-
-
-def in_unit_interval(v):
-    return True if 0 <= v <= 1 else "must lie in [0, 1]"
 
 
 def frame_name(v):

@@ -22,20 +22,20 @@ from __future__ import annotations
 
 from ballbot_msgs.msg import BallbotState
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from tf2_msgs.msg import TFMessage
 
 from ballbot_common.node_main import run
-from ballbot_common.node_params import declare_from_config
-from ballbot_common.publication_counter import count_publications
+from ballbot_common.node import BallbotNode
 from ballbot_dynamics import load_params
 from ballbot_dynamics.description import BASE_LINK, DESCRIBED_MODELS, urdf
 from ballbot_dynamics.frames import base_frames
 from ballbot_dynamics.urdf_kinematics import KinematicTree, UrdfError
 
-from .common import (LATCHED_QOS, PACKAGE, STREAM_QOS, TF_QOS, frame_name, ns_to_stamp, positive,
+from ballbot_common import qos
+
+from .common import (PACKAGE, frame_name, ns_to_stamp, positive,
                      stamp_ns, steady_timer, transform_stamped)
 
 DESCRIPTIONS = {
@@ -68,11 +68,10 @@ class _Throttle:
         return True
 
 
-class FramePublisherNode(Node):
+class FramePublisherNode(BallbotNode):
     def __init__(self, **kwargs):
         super().__init__("frame_publisher", **kwargs)
-        count_publications(self)
-        p = declare_from_config(self, PACKAGE, DESCRIPTIONS, VALIDATORS)
+        p = self.declare_config(PACKAGE, DESCRIPTIONS, VALIDATORS)
         self.p = p
         text = p["robot_description"] or urdf(p["model"])
         try:
@@ -85,13 +84,13 @@ class FramePublisherNode(Node):
         self.ball_radius = float(load_params(p["model"])["r"])
         period_ns = int(round(1e9 / p["publish_frequency"]))
         self.joint_throttle, self.base_throttle = _Throttle(period_ns), _Throttle(period_ns)
-        self.pub_description = self.create_publisher(String, "robot_description", LATCHED_QOS)
-        self.pub_static = self.create_publisher(TFMessage, "/tf_static", LATCHED_QOS)
-        self.pub_tf = self.create_publisher(TFMessage, "/tf", TF_QOS)
+        self.pub_description = self.create_publisher(String, "robot_description", qos.LATCHED)
+        self.pub_static = self.create_publisher(TFMessage, "/tf_static", qos.LATCHED)
+        self.pub_tf = self.create_publisher(TFMessage, "/tf", qos.TF)
         self.pub_diag = self.create_publisher(DiagnosticArray, "diagnostics", 10)
-        self.create_subscription(JointState, "joint_states", self._on_joints, STREAM_QOS)
+        self.create_subscription(JointState, "joint_states", self._on_joints, qos.SENSOR)
         if p["publish_base_frames"]:
-            self.create_subscription(BallbotState, "ballbot_state", self._on_state, STREAM_QOS)
+            self.create_subscription(BallbotState, "ballbot_state", self._on_state, qos.CONTROL)
         self.counts = {"joint_states": 0, "ballbot_state": 0, "published": 0}
         self.missing_joints: set[str] = set()
         self.pub_description.publish(String(data=text))

@@ -30,15 +30,12 @@ import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Pose, PoseArray, PoseWithCovarianceStamped
 from nav_msgs.msg import OccupancyGrid, Odometry
-from rclpy.node import Node
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import LaserScan
 from std_srvs.srv import Empty
 from tf2_msgs.msg import TFMessage
 
 from ballbot_common.node_main import run
-from ballbot_common.node_params import declare_from_config
-from ballbot_common.publication_counter import count_publications, has_audience
+from ballbot_common.node import BallbotNode
 
 from ..grid import Grid, GridError
 from ..likelihood_field import Scan
@@ -46,14 +43,12 @@ from ..localizer import Localizer, LocalizerConfig
 from ..motion_model import wrap_angle
 from ..particle_filter import RESAMPLING
 from ..tf_buffer import TransformBuffer, TransformError
-from .common import (LATCHED_QOS, PACKAGE, STREAM_QOS, TF_QOS, frame_name, in_unit_interval,
+from ballbot_common import qos
+
+from .common import (PACKAGE, frame_name, in_unit_interval,
                      non_negative, ns_to_stamp, positive, stamp_ns, steady_timer, to_transform,
                      transform_stamped, yaw_of)
 
-SCAN_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5,
-                      reliability=ReliabilityPolicy.BEST_EFFORT)
-ODOM_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50,
-                      reliability=ReliabilityPolicy.RELIABLE)
 
 DESCRIPTIONS = {
     "global_frame": "frame of the map and of localization/pose",
@@ -147,11 +142,10 @@ def _pose(x: float, y: float, yaw: float) -> Pose:
     return p
 
 
-class LocalizerNode(Node):
+class LocalizerNode(BallbotNode):
     def __init__(self, **kwargs):
         super().__init__("localizer", **kwargs)
-        count_publications(self)
-        p = declare_from_config(self, PACKAGE, DESCRIPTIONS, VALIDATORS)
+        p = self.declare_config(PACKAGE, DESCRIPTIONS, VALIDATORS)
         self.p = p
         try:
             config = LocalizerConfig.from_params(p)
@@ -170,15 +164,15 @@ class LocalizerNode(Node):
         self.map_error = ""
         self.last_fit = math.nan
 
-        self.pub_pose = self.create_publisher(PoseWithCovarianceStamped, "localization/pose", LATCHED_QOS)
+        self.pub_pose = self.create_publisher(PoseWithCovarianceStamped, "localization/pose", qos.LATCHED)
         self.pub_particles = self.create_publisher(PoseArray, "particles", 1)
-        self.pub_tf = self.create_publisher(TFMessage, "/tf", TF_QOS)
+        self.pub_tf = self.create_publisher(TFMessage, "/tf", qos.TF)
         self.pub_diag = self.create_publisher(DiagnosticArray, "diagnostics", 10)
-        self.create_subscription(OccupancyGrid, "map", self._on_map, LATCHED_QOS)
-        self.create_subscription(LaserScan, "scan", self._on_scan, SCAN_QOS)
-        self.create_subscription(Odometry, "odom", self._on_odom, ODOM_QOS)
-        self.create_subscription(TFMessage, "/tf", self._on_tf, TF_QOS)
-        self.create_subscription(TFMessage, "/tf_static", self._on_tf_static, LATCHED_QOS)
+        self.create_subscription(OccupancyGrid, "map", self._on_map, qos.LATCHED)
+        self.create_subscription(LaserScan, "scan", self._on_scan, qos.SENSOR)
+        self.create_subscription(Odometry, "odom", self._on_odom, qos.CONTROL)
+        self.create_subscription(TFMessage, "/tf", self._on_tf, qos.TF)
+        self.create_subscription(TFMessage, "/tf_static", self._on_tf_static, qos.LATCHED)
         self.create_subscription(PoseWithCovarianceStamped, "initialpose", self._on_initial_pose, 1)
         self.create_service(Empty, "~/global_localization", self._on_global_localization)
         self.poll_timer = steady_timer(self, 0.02, self._poll)
@@ -329,7 +323,7 @@ class LocalizerNode(Node):
         msg.pose.pose = _pose(*e.pose)
         msg.pose.covariance = covariance_6x6(e.covariance)
         self.pub_pose.publish(msg)
-        if not has_audience(self.pub_particles):
+        if not self.pub_particles.has_audience():
             return                    # up to max particles: not built for nobody
         pf = self.core.filter
         arr = PoseArray()
