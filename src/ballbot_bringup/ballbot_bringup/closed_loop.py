@@ -52,9 +52,11 @@ class Mode:
 
 @dataclass(frozen=True)
 class CmdVel:
-    """cmd_vel (m/s, odom frame); repeat it within the outer loop's cmd_vel_timeout."""
+    """cmd_vel: linear (vx, vy) m/s in the mode's frame (velocity: odom; teleop: the
+    body's heading) and the yaw rate wz rad/s (teleop); repeat it within the timeout."""
     vx: float
     vy: float
+    wz: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -225,7 +227,7 @@ def _apply_event(ev, sim: Simulator, stack: ControlStack, t: float, events: list
         ok, msg = stack.request_mode(ev.mode)
         events.append((t, "set_mode", f"{ev.mode}: {'ok' if ok else 'refused'}: {msg}"))
     elif isinstance(ev, CmdVel):
-        stack.set_cmd_vel(ev.vx, ev.vy)
+        stack.set_cmd_vel(ev.vx, ev.vy, ev.wz)
     elif isinstance(ev, Heading):
         stack.set_heading(ev.yaw)
     elif isinstance(ev, Follow):
@@ -245,11 +247,16 @@ def _apply_event(ev, sim: Simulator, stack: ControlStack, t: float, events: list
 
 class ClosedLoop:
     """The loop, stepped period by period: ``run_until(t)`` advances to simulated time
-    t (s since the start), ``apply(event)`` acts now; ``log()`` returns what ran."""
+    t (s since the start), ``apply(event)`` acts now; ``log()`` returns what ran.
+
+    ``agents``: the graph's other nodes that act on the stack, each with
+    ``tick(loop, commands)`` called after every period's control step (e.g. the shape
+    planner's learn and repeat, ``phri.LearnRepeatAgent``)."""
 
     def __init__(self, sim: Simulator, stack: ControlStack, stop_when_fallen: bool = True,
-                 record_physics: bool = False):
+                 record_physics: bool = False, agents: Sequence = ()):
         self.sim, self.stack = sim, stack
+        self.agents = list(agents)
         self.stop_when_fallen = stop_when_fallen
         self.rec = _Recorder(sim.has_arms)
         self.events: list = []
@@ -276,6 +283,8 @@ class ClosedLoop:
         sim, m = self.sim, self.measurement
         c = self.stack.step(sensors_of(m, sim, self.reset_ns[0]))
         self.events.extend((self.t, node, e) for node, e in self.stack.events)
+        for agent in self.agents:
+            agent.tick(self, c)
         self.rec.add(m, sim, c)
         if self.stop_when_fallen and sim.status == "fallen":
             self.stopped = True
@@ -507,8 +516,8 @@ class ClosedLoopRun:
         r = self.loop.sim.apply_disturbance(fx, fy, duration, height)
         return r.accepted, r.message
 
-    def cmd_vel(self, vx: float, vy: float) -> None:
-        self.loop.stack.set_cmd_vel(vx, vy)
+    def cmd_vel(self, vx: float, vy: float, wz: float = 0.0) -> None:
+        self.loop.stack.set_cmd_vel(vx, vy, wz)
 
     def heading(self, yaw: float) -> None:
         self.loop.stack.set_heading(yaw)

@@ -263,9 +263,10 @@ class GraphRun:
                                                          duration=float(duration), height=float(height)))
         return r.success, r.message
 
-    def cmd_vel(self, vx: float, vy: float) -> None:
+    def cmd_vel(self, vx: float, vy: float, wz: float = 0.0) -> None:
         m = self._Twist()
         m.linear.x, m.linear.y = float(vx), float(vy)
+        m.angular.z = float(wz)
         self.pub_vel.publish(m)
 
     def heading(self, yaw: float) -> None:

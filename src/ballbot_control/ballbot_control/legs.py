@@ -16,7 +16,8 @@ Phases and the published mode (BallbotState.MODE_*):
     REST          -- "rest"          legs down, balancing off
     ADJUST        -- "rest"          legs-adjust to the desired (zero) tilt, balancing off
     STANDING_UP   -- "standing_up"   balancing on, legs up
-    BALANCING     -- target mode     "balance" | "station_keep" | "velocity" | "navigate"
+    BALANCING     -- target mode     "balance" | "station_keep" | "velocity" | "navigate" |
+                                     "learn" | "repeat" | "teleop"
     SITTING_DOWN  -- "sitting_down"  balancing on, legs down until all hoofs touch
     WATCHDOG      -- "watchdog"      a watchdog tripped (hw_sim: no motor commands; or the
                                      IMU went stale): balancing off, legs down, latched
@@ -31,6 +32,14 @@ one silently.
 (ADJUST publishes "rest" because the balance controller turns on exactly in the
 balancing modes, and "standing_up" means balancing with the legs going up.)
 Requests (``request``) that are unsafe now are refused with the reason.
+
+Teleoperation (``cmd_vel``): a cmd_vel while balancing in ``balance`` or
+``station_keep`` switches the target mode to ``teleop`` (velocity control with the
+twist in the body's heading frame, the ROS teleop convention); once no cmd_vel has
+come for ``teleop_timeout`` the mode returns to the one it came from, where the outer
+loop stops the robot and keeps station. In ``velocity`` (requested with set_mode) the
+cmd_vel is the outer loop's, in the odom frame. In any other mode it is refused, and
+the reason is reported once per burst of cmd_vel (or when it changes).
 """
 from __future__ import annotations
 
@@ -41,11 +50,16 @@ import numpy as np
 
 from .pid import clamp
 
-__all__ = ["LegInputs", "LegParams", "LegController", "TARGET_MODES", "REQUESTABLE"]
+__all__ = ["LegInputs", "LegParams", "LegController", "TARGET_MODES", "REQUESTABLE", "TELEOP",
+           "TELEOP_FROM"]
 
 #: the balancing modes a request can ask for (the mode once the legs are up)
-TARGET_MODES = ("balance", "station_keep", "velocity", "navigate")
+TARGET_MODES = ("balance", "station_keep", "velocity", "navigate", "learn", "repeat")
 REQUESTABLE = ("rest",) + TARGET_MODES
+#: the mode a cmd_vel switches to (not requestable: cmd_vel starts it, its timeout ends it)
+TELEOP = "teleop"
+#: the modes a cmd_vel takes over (teleoperation returns to the one it came from)
+TELEOP_FROM = ("balance", "station_keep")
 
 
 @dataclass
@@ -88,6 +102,7 @@ class LegParams:
     max_rest_tilt: float                  # rad
     sit_timeout: float                    # s, legs down without all contacts: a fault
     watchdog_recovery_time: float         # s of status ok with all hoofs down ending WATCHDOG
+    teleop_timeout: float                 # s without cmd_vel ending teleoperation
     initial_mode: str                     # auto | rest | balance
 
 
@@ -130,9 +145,13 @@ class LegController:
         self.adjust_ok_since: float | None = None
         self.fault = ""
         self.events: list[str] = []
+        self.queued: list[str] = []              # events between steps (cmd_vel): the next step's
         self.last_inputs: LegInputs | None = None
         self.ok_since: float | None = None       # WATCHDOG: status ok, hoofs down since
         self.transition_log: list[tuple[float, str, str]] = []
+        self.teleop_return = "station_keep"      # the mode teleoperation came from
+        self.cmd_vel_t: float | None = None      # s, the last cmd_vel
+        self.cmd_vel_refusal = ""                # the reason reported for this burst
 
     # ----------------------------------------------------------------- mode
     @property
@@ -210,6 +229,8 @@ class LegController:
             return True, "sitting down: legs down, balancing off when all hoofs touch"
         # a balancing mode
         if self.phase == "BALANCING":
+            if mode == self.target_mode == "repeat":
+                return True, "already repeating (set another mode first to repeat again)"
             self.target_mode = mode
             return True, f"mode {mode}"
         if self.phase in ("ADJUST", "STANDING_UP"):
@@ -232,10 +253,66 @@ class LegController:
         self._enter("STANDING_UP", t, f"{mode} requested (legs-adjust disabled)")
         return True, f"standing up (balance on, legs up), then {mode}"
 
+    # ----------------------------------------------------------------- teleoperation
+    def _cmd_vel_refusal(self) -> str:
+        """Why a cmd_vel is not taken in the current phase and mode ("" when it is)."""
+        phase, mode = self.phase, self.target_mode
+        if phase in ("INIT", "REST", "ADJUST"):
+            return "resting on the legs: set_mode balance (or station_keep) to stand up first"
+        if phase == "STANDING_UP":
+            return "standing up: cmd_vel is taken once balancing"
+        if phase == "SITTING_DOWN":
+            return "sitting down"
+        if phase == "WATCHDOG":
+            return "the watchdog tripped (motors off)"
+        if phase == "FALLEN":
+            return "the robot has fallen"
+        if mode == "navigate":
+            return ("navigating: the navigator drives (cancel the goal or set_mode "
+                    "station_keep to teleoperate)")
+        if mode == "learn":
+            return "learning a path: the robot follows pushes (set_mode station_keep to teleoperate)"
+        if mode == "repeat":
+            return "repeating the learned path (set_mode station_keep to teleoperate)"
+        return ""
+
+    def cmd_vel(self, t: float | None = None) -> tuple[bool, str]:
+        """A cmd_vel arrived at simulated time ``t`` (s; default: the last tick's):
+        (taken, why not). Starts teleoperation from balance or station_keep."""
+        if t is None:
+            t = self.last_t if self.last_t is not None else 0.0
+        new_burst = self.cmd_vel_t is None or t - self.cmd_vel_t > self.p.teleop_timeout
+        self.cmd_vel_t = t
+        why = self._cmd_vel_refusal()
+        if why:
+            if new_burst or why != self.cmd_vel_refusal:
+                self.queued.append(f"cmd_vel ignored: {why}")
+            self.cmd_vel_refusal = why
+            return False, why
+        self.cmd_vel_refusal = ""
+        if self.target_mode in TELEOP_FROM:
+            self.teleop_return = self.target_mode
+            self.target_mode = TELEOP
+            self.transition_log.append((t, self.teleop_return, TELEOP))
+            self.queued.append(f"cmd_vel: teleoperation from {self.teleop_return} (velocity "
+                               f"control, twist in the heading frame; stops after "
+                               f"{self.p.teleop_timeout:g} s without cmd_vel)")
+            return True, "teleoperation"
+        return True, self.target_mode                    # teleop or velocity
+
+    def _check_teleop_timeout(self, t: float) -> None:
+        if self.phase != "BALANCING" or self.target_mode != TELEOP:
+            return
+        if self.cmd_vel_t is None or t - self.cmd_vel_t > self.p.teleop_timeout:
+            self.target_mode = self.teleop_return
+            self.transition_log.append((t, TELEOP, self.target_mode))
+            self.events.append(f"teleoperation ended: no cmd_vel for {self.p.teleop_timeout:g} s; "
+                               f"stopping, then keeping station ({self.target_mode})")
+
     # ----------------------------------------------------------------- the loop
     def step(self, inp: LegInputs) -> np.ndarray:
         """Leg speed commands (m/s) for this period."""
-        self.events = []
+        self.events, self.queued = self.queued, []
         dt = 0.0 if self.last_t is None else inp.t - self.last_t
         if self.last_t is not None and dt < 0:
             for loop in self.loops:
@@ -255,6 +332,7 @@ class LegController:
         elif inp.status == "watchdog" and self.phase not in ("WATCHDOG", "FALLEN"):
             self._enter("WATCHDOG", inp.t, f"watchdog tripped in mode {self.mode!r}: motors "
                                            "off, legs down; latched")
+        self._check_teleop_timeout(inp.t)
         handler = getattr(self, "_" + self.phase.lower())
         return np.clip(handler(inp, dt), -self.p.max_speed, self.p.max_speed)
 

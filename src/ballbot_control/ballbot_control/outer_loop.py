@@ -11,8 +11,14 @@ Modes (thesis 3.5, Fig. 4.1):
 * ``trajectory``: the planned shape plus a feedback position-tracking compensation,
   ``lean = lean_plan + sat(kp (p_plan - p) + kd (v_plan - v), max_compensation)``;
   after the last point the robot keeps station at the last planned position.
+  In teleop the command turns with the body's heading at ``frame_rate`` (rad/s): the
+  reference turns with it and its feedforward includes that turn (w x v_ref).
 * ``stopping``: velocity control to zero (used by intent detection and when leaving the
   velocity mode); the station point is set where the robot comes to rest.
+* ``compliant`` (learn and repeat, thesis 3.6.4): ``lean = -c kd v``, a damper on the
+  ball velocity only, no station and no velocity reference: the robot balances and goes
+  where it is pushed, slowing down by itself once let go (c = ``compliance``, a
+  fraction of the velocity loop's kd; a steady push F moves it at a steady speed).
 
 The lean is a 2-vector per plane (x plane: pitch, y plane: -roll, see lqr.py); its norm
 is always saturated (``max_lean``, trajectory mode ``max_lean_trajectory``). Gains
@@ -132,20 +138,24 @@ def _lean_to_cmd(lean: np.ndarray, rate=None, accel=None) -> AngleCommand:
 
 
 class OuterLoop:
-    MODES = ("station_keep", "velocity", "trajectory", "stopping", "off")
+    MODES = ("station_keep", "velocity", "trajectory", "stopping", "compliant", "off")
 
     def __init__(self, designs: dict[str, PlaneDesign], limits: OuterLimits,
-                 intent: IntentDetector | None = None):
+                 intent: IntentDetector | None = None, compliance: float = 1.0):
         self.kp = np.array([designs["x"].outer.kp, designs["y"].outer.kp])
         self.kd = np.array([designs["x"].outer.kd, designs["y"].outer.kd])
         self.k_acc = np.array([designs["x"].plane.k_acc, designs["y"].plane.k_acc])
         self.lim = limits
         self.intent = intent
+        if not (math.isfinite(compliance) and compliance >= 0):
+            raise ValueError(f"compliance must be finite and >= 0, got {compliance!r}")
+        self.compliance = float(compliance)
         self.mode = "off"
         self.station = np.zeros(2)
         self.v_cmd = np.zeros(2)
         self.v_ref = np.zeros(2)
         self.a_ref = np.zeros(2)
+        self.frame_rate = 0.0
         self.x_ref = np.zeros(2)
         self.reference: Reference | None = None
         self.ref_t0 = 0.0
@@ -159,6 +169,10 @@ class OuterLoop:
     def keep_station(self, point) -> None:
         self.mode = "station_keep"
         self.station = np.asarray(point, dtype=float).copy()
+
+    def comply(self) -> None:
+        """Follow pushes: damp the ball velocity, keep no station (learn)."""
+        self.mode = "compliant"
 
     def stop(self, p, v) -> None:
         """Stopping controller: decelerate to rest, then keep station there."""
@@ -176,8 +190,11 @@ class OuterLoop:
             self._start_velocity(p, v)
         self.mode = "velocity"
 
-    def set_velocity(self, v) -> None:
+    def set_velocity(self, v, frame_rate: float = 0.0) -> None:
+        """Command velocity ``v`` (m/s, odom); ``frame_rate`` (rad/s): the rate at which
+        the frame it was given in turns (teleop: the heading's)."""
         self.v_cmd = saturate_norm(v, self.lim.max_velocity)
+        self.frame_rate = float(frame_rate)
 
     def follow(self, ref: Reference, t0: float) -> None:
         self.reference = ref
@@ -185,7 +202,15 @@ class OuterLoop:
         self.mode = "trajectory"
 
     # ------------------------------------------------------------------ the law
+    def _turn_reference(self, dt: float) -> None:
+        """Turn the reference with the command's frame (teleop: the heading)."""
+        c, s = math.cos(self.frame_rate * dt), math.sin(self.frame_rate * dt)
+        R = np.array([[c, -s], [s, c]])
+        self.v_ref, self.a_ref = R @ self.v_ref, R @ self.a_ref
+
     def _velocity_reference(self, dt: float) -> None:
+        if self.frame_rate and self.mode == "velocity":
+            self._turn_reference(dt)
         a_des = saturate_norm(self.lim.velocity_gain * (self.v_cmd - self.v_ref), self.lim.max_accel)
         da = saturate_norm(a_des - self.a_ref, self.lim.max_jerk * dt)
         self.a_ref = self.a_ref + da
@@ -220,17 +245,22 @@ class OuterLoop:
                 math.hypot(v[0], v[1]) < 0.02
             if settled and math.hypot(*self.v_ref) < 1e-3:
                 self.keep_station(p)
-                self.events.append(f"station point moved to ({p[0]:.3f}, {p[1]:.3f})")
+                self.events.append(f"stopped: station point moved to ({p[0]:.3f}, {p[1]:.3f})")
         if self.mode == "station_keep":
             err = saturate_norm(self.station - p, self.lim.max_position_error)
             lean = off + self.kp * err - self.kd * v
             return self._saturate(lean, self.lim.max_lean)
+        if self.mode == "compliant":
+            return self._saturate(off - self.compliance * self.kd * v, self.lim.max_lean)
         if self.mode in ("velocity", "stopping"):
             self._velocity_reference(dt)
             integral = self.x_ref - p
             clipped = saturate_norm(integral, self.lim.max_position_error)
             self.x_ref = p + clipped
-            lean_ff = self.a_ref / self.k_acc
+            a_ff = self.a_ref
+            if self.frame_rate and self.mode == "velocity":
+                a_ff = a_ff + self.frame_rate * np.array([-self.v_ref[1], self.v_ref[0]])
+            lean_ff = a_ff / self.k_acc
             lean = off + lean_ff + self.kd * (self.v_ref - v) + self.kp * clipped
             return self._saturate(lean, self.lim.max_lean)
         if self.mode == "trajectory":

@@ -28,8 +28,16 @@ Rules that used to live in the nodes:
   command older than ``stale_periods`` (plus the lag) is replaced by upright, reported;
 * outer loop: mode -> law (station keeping in standing_up / balance / station_keep /
   sitting_down, with intent detection in balance and station_keep; velocity control on
-  ``cmd_vel``, zero after ``cmd_vel_timeout``; tracking a reference in navigate;
-  leaving velocity or tracking runs the stopping controller);
+  ``cmd_vel``: in velocity the twist is in the odom frame and falls to zero after
+  ``cmd_vel_timeout``, in teleop it is in the body's heading frame (the leg controller
+  ends teleop after its ``teleop_timeout``); compliance in learn (lean against the ball
+  velocity only: the robot follows pushes and no station is kept); tracking a reference
+  in navigate and repeat; leaving velocity, teleop, learn or tracking runs the stopping
+  controller, which keeps station where the robot comes to rest);
+* yaw: in teleop ``cmd_vel.angular.z`` is the yaw rate (limited to ``max_rate`` and
+  ``max_yaw_accel``); otherwise the heading is held or follows ``heading_cmd``;
+* legs: the mode, and teleop started by a cmd_vel in balance / station_keep (refused,
+  with the reason, at rest, navigating, learning, repeating);
 * every part restarts what it holds in odom (station, heading, integrators) when time
   goes back or odom is re-anchored (``hw_sim/reset``).
 """
@@ -56,16 +64,18 @@ from .outer_loop import ArmCompensation, OuterLimits, OuterLoop, Reference
 from .pid import clamp
 from .yaw import YawController, YawGains
 
-__all__ = ["Sensors", "BALANCING_MODES", "Restarts", "EstimatorPart", "BalancePart",
+__all__ = ["Sensors", "BALANCING_MODES", "STATION_MODES", "TRACKING_MODES", "Restarts", "EstimatorPart", "BalancePart",
            "OuterPart", "YawPart", "LegPart", "ArmPart", "node_values", "ArmTrajectory"]
 
 PACKAGE = "ballbot_control"
 
 #: modes in which the balance controller drives the ball (the others: currents off)
 BALANCING_MODES = ("standing_up", "balance", "station_keep", "velocity", "navigate",
-                   "sitting_down")
+                   "sitting_down", "learn", "repeat", "teleop")
 #: modes in which the outer loop keeps station (rather than velocity or tracking)
 STATION_MODES = ("standing_up", "balance", "station_keep", "sitting_down")
+#: modes in which the outer loop tracks a reference trajectory (keeps station without one)
+TRACKING_MODES = ("navigate", "repeat")
 SAFE_MODES = ("watchdog", "fallen")
 
 
@@ -292,7 +302,8 @@ class OuterConfig:
     model: str
     design_file: str
     arm_compensation: bool
-    cmd_vel_timeout: float         # s (simulated)
+    cmd_vel_timeout: float         # s (simulated), velocity mode
+    learn_damping: float           # learn: lean = -learn_damping kd v (fraction of the design's kd)
 
 
 @dataclass
@@ -316,7 +327,7 @@ class OuterPart(_Part):
         self.intent_enabled = intent.enabled
         self.intent = IntentDetector(intent.speed_threshold, intent.settle_speed,
                                      intent.settle_time, intent.enabled)
-        self.loop = OuterLoop(design, limits, self.intent)
+        self.loop = OuterLoop(design, limits, self.intent, compliance=cfg.learn_damping)
         self.comp = ArmCompensation(load_model(cfg.model)) if (
             cfg.arm_compensation and cfg.model == "ballbot_3d_arms") else None
         self.restarts = Restarts()
@@ -340,7 +351,9 @@ class OuterPart(_Part):
 
     # -- inputs -------------------------------------------------------------------------
     def set_cmd_vel(self, vx: float, vy: float) -> bool:
-        """A velocity command (m/s, odom frame); False (ignored, reported) if not finite."""
+        """A velocity command (m/s): linear x, y of cmd_vel, in the odom frame in velocity
+        mode, in the body's heading frame in teleop; False (ignored, reported) if not
+        finite."""
         v = np.array([vx, vy], dtype=float)
         if not np.all(np.isfinite(v)):
             self.fault("cmd_vel", "non-finite cmd_vel ignored")
@@ -356,31 +369,40 @@ class OuterPart(_Part):
         self.pending = (ref, int(start_ns), arms)
 
     # -- the step -----------------------------------------------------------------------
-    def _choose_law(self, mode: str, p, v, t: float) -> None:
+    def _choose_law(self, mode: str, p, v, t: float, yaw: float, yaw_rate: float) -> None:
         loop = self.loop
         if mode not in BALANCING_MODES:
             loop.off()
             return
         entering = self.prev_mode not in BALANCING_MODES
+        moving = loop.mode in ("velocity", "trajectory", "compliant")
         if mode in STATION_MODES:
             if entering or loop.mode == "off":
                 loop.keep_station(p)
-            elif self.prev_mode in ("velocity", "navigate") and loop.mode in ("velocity", "trajectory"):
+            elif self.prev_mode not in STATION_MODES and moving:
                 loop.stop(p, v)
         elif mode == "velocity":
             loop.start_velocity(p, v)
             fresh = self.cmd_vel_t is not None and t - self.cmd_vel_t <= self.cfg.cmd_vel_timeout
             loop.set_velocity(self.cmd_vel if fresh else np.zeros(2))
-        elif mode == "navigate":
+        elif mode == "teleop":
+            loop.start_velocity(p, v)
+            c, s = math.cos(yaw), math.sin(yaw)
+            vx, vy = self.cmd_vel
+            loop.set_velocity(np.array([c * vx - s * vy, s * vx + c * vy]), yaw_rate)
+        elif mode == "learn":
+            loop.comply()
+        elif mode in TRACKING_MODES:
             if entering or loop.mode == "off":
                 loop.keep_station(p)
-            elif loop.mode == "velocity":
+            elif loop.mode in ("velocity", "compliant") or (
+                    loop.mode == "trajectory" and self.prev_mode != mode):
                 loop.stop(p, v)
 
     def _start_pending(self, mode: str, k: int) -> None:
         if self.pending is None:
             return
-        if mode != "navigate":
+        if mode not in TRACKING_MODES:
             self.fault("reference", f"reference ignored in mode {mode!r} (set_mode navigate)")
             self.pending = None
             return
@@ -406,7 +428,7 @@ class OuterPart(_Part):
         p = np.array([state.x, state.y])
         v = np.array([state.vx, state.vy])
         mode = state.mode
-        self._choose_law(mode, p, v, t)
+        self._choose_law(mode, p, v, t, state.yaw, state.yaw_rate)
         self._start_pending(mode, k)
         self.intent.enabled = self.intent_enabled and mode in ("balance", "station_keep")
         offset = None
@@ -428,6 +450,7 @@ class YawConfig:
     angle_bandwidth: float         # rad/s
     kd_angle: float
     max_rate: float                # rad/s
+    max_yaw_accel: float           # rad/s^2, teleop yaw-rate reference
     max_torque: float              # N m
     active_at_rest: bool
 
@@ -447,6 +470,8 @@ class YawPart(_Part):
         self.commanded: float | None = None
         self.active = False
         self.restarts = Restarts()
+        self.yaw_rate_cmd = 0.0                  # rad/s, cmd_vel.angular.z (teleop)
+        self.rate_ref = 0.0                      # rad/s, its accel-limited reference
 
     @classmethod
     def from_values(cls, values) -> "YawPart":
@@ -465,10 +490,29 @@ class YawPart(_Part):
         self.commanded = self.heading = float(heading)
         return True
 
+    def set_yaw_rate(self, rate: float) -> bool:
+        """cmd_vel.angular.z (rad/s), the yaw rate in teleop; False (ignored) if not finite."""
+        if not math.isfinite(rate):
+            self.fault("cmd_vel", "non-finite cmd_vel angular.z ignored")
+            return False
+        self.fault("cmd_vel", None)
+        self.yaw_rate_cmd = float(rate)
+        return True
+
+    def _teleop_rate(self, mode: str) -> float:
+        """The yaw-rate reference: angular.z in teleop (else zero), limited to max_rate,
+        reached at max_yaw_accel."""
+        cfg = self.cfg
+        target = clamp(self.yaw_rate_cmd, cfg.max_rate) if mode == "teleop" else 0.0
+        step = cfg.max_yaw_accel * self.period
+        self.rate_ref += clamp(target - self.rate_ref, step)
+        return self.rate_ref
+
     def step(self, state: EstimatedState) -> float:
         if self.restarts.check(state.stamp_ns, state.odom_reset_ns):
             self.heading = self.commanded = None     # forget the old heading
             self.active = False
+            self.rate_ref = 0.0
             self.core.reset()
         active = state.mode in BALANCING_MODES or (self.cfg.active_at_rest and state.mode == "rest")
         if active and not self.active:
@@ -479,8 +523,13 @@ class YawPart(_Part):
             self.heading = state.yaw
         self.active = active
         if not active:
+            self.rate_ref = 0.0
             return 0.0
-        return self.core.step(state.yaw, state.yaw_rate, self.heading, self.period)
+        rate = self._teleop_rate(state.mode)
+        if rate:
+            self.heading += rate * self.period
+            self.commanded = self.heading
+        return self.core.step(state.yaw, state.yaw_rate, self.heading, self.period, rate)
 
 
 # ---------------------------------------------------------------------------- legs
@@ -522,6 +571,11 @@ class LegPart(_Part):
     def request(self, mode: str) -> tuple[bool, str]:
         """Serve set_mode: (success, message)."""
         return self.core.request(mode.strip())
+
+    def cmd_vel(self) -> tuple[bool, str]:
+        """A cmd_vel arrived (now: the last tick's time): (taken, why not); starts
+        teleoperation from balance / station_keep (``legs.LegController.cmd_vel``)."""
+        return self.core.cmd_vel()
 
     def step(self, state: EstimatedState, hw_status: str = "ok") -> np.ndarray:
         speeds = self.core.step(self.inputs(state, hw_status))

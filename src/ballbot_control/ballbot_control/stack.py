@@ -25,6 +25,7 @@ messages are delivered in order within each period computes exactly this.
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any, Mapping
 
@@ -98,8 +99,18 @@ class ControlStack:
         self.mode = self.legs.mode
         return ok, message
 
-    def set_cmd_vel(self, vx: float, vy: float) -> bool:
-        return self.outer.set_cmd_vel(vx, vy)
+    def set_cmd_vel(self, vx: float, vy: float, wz: float = 0.0) -> tuple[bool, str]:
+        """cmd_vel (geometry_msgs/Twist linear.x, linear.y m/s, angular.z rad/s) as the
+        leg controller, the outer loop and the yaw controller each take it: (taken, why
+        not). The frame of (vx, vy) is the mode's (velocity: odom; teleop: heading)."""
+        if not all(math.isfinite(v) for v in (vx, vy, wz)):
+            self.outer.set_cmd_vel(vx, vy)
+            self.yaw.set_yaw_rate(wz)
+            return False, "non-finite cmd_vel ignored"
+        taken, why = self.legs.cmd_vel()
+        self.outer.set_cmd_vel(vx, vy)
+        self.yaw.set_yaw_rate(wz)
+        return taken, why
 
     def follow(self, reference: Reference, start_ns: int = 0,
                arms: ArmTrajectory | None = None) -> None:

@@ -1,7 +1,8 @@
 """Yaw controller core (thesis 3.5), ROS-free.
 
 Outer loop: PD on the yaw angle and rate giving a saturated rate command,
-``r_d = sat(kp_angle (psi_d - psi) - kd_angle psi', max_rate)``; inner loop: PI on the
+``r_d = sat(r_ff + kp_angle (psi_d - psi) - kd_angle (psi' - r_ff), max_rate)`` with the
+desired heading's rate ``r_ff`` as feedforward (teleoperation; 0 for a fixed heading); inner loop: PI on the
 yaw rate giving the yaw-drive torque, ``tau = sat(kp_rate (r_d - psi') + ki_rate int, max_torque)``.
 Angles are continuous (not wrapped): a heading command of psi + 2 pi is a full turn.
 Gains follow from the body's yaw inertia and the two loop bandwidths (``from_bandwidths``).
@@ -45,7 +46,9 @@ class YawController:
         self.rate_pid.reset()
         self.rate_cmd = 0.0
 
-    def step(self, yaw: float, yaw_rate: float, yaw_desired: float, dt: float) -> float:
+    def step(self, yaw: float, yaw_rate: float, yaw_desired: float, dt: float,
+             rate_ff: float = 0.0) -> float:
         g = self.g
-        self.rate_cmd = clamp(g.kp_angle * (yaw_desired - yaw) - g.kd_angle * yaw_rate, g.max_rate)
+        self.rate_cmd = clamp(rate_ff + g.kp_angle * (yaw_desired - yaw)
+                              - g.kd_angle * (yaw_rate - rate_ff), g.max_rate)
         return self.rate_pid.step(self.rate_cmd - yaw_rate, dt, error_rate=0.0)

@@ -25,5 +25,6 @@ leg_controller:
     max_rest_tilt: 0.08          # rad
     sit_timeout: 10.0            # s
     watchdog_recovery_time: 1.0  # s of hw_sim ok with every hoof down before a watchdog trip ends (at rest)
+    teleop_timeout: 0.5          # s without cmd_vel before teleoperation ends (stop, keep station)
     initial_mode: auto
     diagnostics_period: 1.0

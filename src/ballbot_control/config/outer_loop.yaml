@@ -12,7 +12,8 @@ outer_loop:
     max_jerk: 4.0                # m/s^3
     velocity_gain: 3.0           # 1/s
     arm_compensation: true       # arms model only
-    cmd_vel_timeout: 0.5         # s
+    cmd_vel_timeout: 0.5         # s without cmd_vel before velocity mode's command falls to zero
+    learn_damping: 1.0           # learn mode: lean = -learn_damping kd v (fraction of the velocity loop's kd)
     intent:
       enabled: true
       speed_threshold: 0.42      # m/s (50 N x 0.2 s pushes stay below, 80 N exceed)

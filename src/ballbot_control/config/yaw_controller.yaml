@@ -7,6 +7,7 @@ yaw_controller:
     angle_bandwidth: 2.0         # rad/s
     kd_angle: 0.1
     max_rate: 1.0                # rad/s
+    max_yaw_accel: 2.0           # rad/s^2, teleop: the yaw-rate reference reaches cmd_vel.angular.z at this
     max_torque: 10.0             # N m (hw_sim yaw motor limit)
     active_at_rest: false
     diagnostics_period: 1.0

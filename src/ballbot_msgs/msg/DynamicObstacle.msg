@@ -1,4 +1,5 @@
-# A moving obstacle for simulation scenarios (seen by the laser).
+# A moving obstacle for simulation scenarios: seen by the laser, and the robot's body and
+# ball collide with it (a prism as tall as the robot).
 string id
 uint8 CIRCLE = 0
 uint8 BOX = 1

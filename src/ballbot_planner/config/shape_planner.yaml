@@ -16,3 +16,14 @@ shape_planner:
     compile_new_layouts: false      # true: compile a residual Function per new duration (gcc latency)
     default_frame: "odom"           # frame of the published reference when the request gives none
     preload_models: ["ballbot_3d"]  # models whose planners are built at start-up
+    learn:                          # learn and repeat (thesis 3.6.4)
+      record_spacing: 0.02          # m, the learned path takes a point each time the ball moved this far
+    repeat:
+      model: "ballbot_3d"           # ballbot_dynamics model the repeat is planned for
+      speed: 0.3                    # m/s, cruise speed of the repeat
+      accel: 0.3                    # m/s^2, acceleration of its trapezoidal timing
+      waypoint_spacing: 0.2         # m between the spline's waypoints
+      corner_angle: 0.7853981633974483  # rad (45 deg): a sharper turn is a corner, where the repeat stops
+      simplify_tolerance: 0.03      # m, path simplification used to find the corners
+      min_leg: 0.1                  # m, shorter legs between corners are dropped
+      start_tolerance: 0.1          # m: farther than this from the path's start, go back along the path first

@@ -3,8 +3,11 @@
 Computes on ``ballbot_state`` k through ``parts.LegPart``: publishes ``mode``
 (transient-local, on change) and then ``leg_cmd`` stamped k (every tick). ``set_mode``
 requests are checked against the current state and refused with the reason when
-unsafe; a watchdog trip latches the mode ``watchdog`` (see legs.py). The legs-adjust
-map comes from the robot description (ballbot_dynamics).
+unsafe; a watchdog trip latches the mode ``watchdog`` (see legs.py). A ``cmd_vel``
+(geometry_msgs/Twist) while balancing or keeping station switches the mode to
+``teleop`` until none has come for ``teleop_timeout``; refused ones are logged with the
+reason (once per burst). The legs-adjust map comes from the robot description
+(ballbot_dynamics).
 """
 from __future__ import annotations
 
@@ -12,6 +15,7 @@ import time
 
 from ballbot_msgs.msg import BallbotState, LegCommand
 from ballbot_msgs.srv import SetMode
+from geometry_msgs.msg import Twist
 from std_msgs.msg import String
 
 from ballbot_common import qos
@@ -45,6 +49,7 @@ DESCRIPTIONS = {
     "max_rest_tilt": "rad, rest is refused above this body lean",
     "sit_timeout": "s, legs down without all hoof contacts is reported as a fault after this",
     "watchdog_recovery_time": "s of hw_sim status ok with every hoof down before a latched watchdog ends (at rest)",
+    "teleop_timeout": "s without cmd_vel before teleoperation ends: the robot stops and keeps station (the mode it came from)",
     "initial_mode": "auto (rest if a hoof touches at start, else balance) | rest | balance",
     "diagnostics_period": "wall s between diagnostics messages",
 }
@@ -52,7 +57,7 @@ VALIDATORS = {
     "control_rate": CONTROL_RATE,
     **{k: positive for k in ("max_speed", "up_speed", "down_speed", "down_kp", "stall_speed",
                              "adjust_tolerance", "adjust_timeout", "max_stand_tilt",
-                             "max_rest_speed", "max_rest_tilt", "sit_timeout",
+                             "max_rest_speed", "max_rest_tilt", "sit_timeout", "teleop_timeout",
                              "diagnostics_period")},
     **{k: non_negative for k in ("down_overtravel", "vel_kp", "vel_ki", "stall_time",
                                  "retracted_tolerance", "adjust_kp", "adjust_ki", "adjust_kd",
@@ -72,6 +77,7 @@ class LegControllerNode(ControllerNode):
         self.pub = self.create_publisher(LegCommand, "leg_cmd", qos.CONTROL)
         self.create_subscription(String, "hw_sim/status", self._on_status, qos.LATCHED)
         self.create_subscription(BallbotState, "ballbot_state", self._on_state, qos.CONTROL)
+        self.create_subscription(Twist, "cmd_vel", lambda _msg: self.legs.cmd_vel(), 10)
         self.create_service(SetMode, "set_mode", self._on_set_mode)
 
     def extra_diagnostics(self) -> dict:
@@ -104,7 +110,11 @@ class LegControllerNode(ControllerNode):
         started = time.perf_counter()
         state = state_from_msg(st)
         speeds = self.legs.step(state, self.hw_status)
-        self.log_events(self.legs.events)
+        for event in self.legs.events:
+            if event.startswith("cmd_vel ignored"):
+                self.get_logger().warning(event)
+            else:
+                self.get_logger().info(event)
         self._publish_mode()                    # before leg_cmd: the next tick sees the mode
         m = LegCommand()
         m.header.stamp = st.header.stamp

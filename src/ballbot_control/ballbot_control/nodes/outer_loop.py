@@ -2,8 +2,9 @@
 
 Computes on ``ballbot_state`` k through ``parts.OuterPart`` and stamps ``body_angle_cmd``
 k (every tick; zero lean when not balancing). Inputs: ``cmd_vel`` (geometry_msgs/Twist,
-linear x/y in m/s, odom frame; velocity mode), ``reference_trajectory`` (tracked in
-navigate mode; frame odom). A reference with planned arm shapes is forwarded on
+linear x/y in m/s: in velocity mode in the odom frame, in teleop in the body's heading
+frame, REP-103 / teleop_twist), ``reference_trajectory`` (tracked in navigate and repeat
+modes; frame odom). A reference with planned arm shapes is forwarded on
 ``arm_trajectory``.
 """
 from __future__ import annotations
@@ -37,7 +38,8 @@ DESCRIPTIONS = {
     "max_jerk": "m/s^3, jerk limit of the velocity reference",
     "velocity_gain": "1/s, rate at which the velocity reference approaches cmd_vel",
     "arm_compensation": "with an arms model: lean the body so the arms' static effect on the ball is cancelled",
-    "cmd_vel_timeout": "s (simulated) without cmd_vel before the velocity command falls to zero",
+    "cmd_vel_timeout": "s (simulated) without cmd_vel before the velocity command falls to zero (velocity mode; teleop ends by leg_controller's teleop_timeout)",
+    "learn_damping": "learn mode: lean = -learn_damping kd v, the velocity damping as a fraction of the velocity loop's kd (0: no damping)",
     "intent.enabled": "hard-push intent detection while keeping station",
     "intent.speed_threshold": "m/s, ball speed above which a push moves the station point",
     "intent.settle_speed": "m/s, the robot counts as stopped below this speed",
@@ -47,7 +49,8 @@ DESCRIPTIONS = {
 VALIDATORS = {"control_rate": CONTROL_RATE, **{k: positive for k in (
     "max_lean", "max_lean_trajectory", "max_compensation", "max_position_error", "max_velocity",
     "max_accel", "max_jerk", "velocity_gain", "cmd_vel_timeout", "intent.speed_threshold",
-    "intent.settle_speed", "diagnostics_period")}, "intent.settle_time": non_negative}
+    "intent.settle_speed", "diagnostics_period")}, "intent.settle_time": non_negative,
+    "learn_damping": non_negative}
 
 
 def reference_from_msg(msg: ReferenceTrajectory) -> tuple[Reference, ArmTrajectory | None]:

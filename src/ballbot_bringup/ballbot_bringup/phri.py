@@ -1,0 +1,177 @@
+"""Physical human-robot interaction (thesis 3.6) in the one-process closed loop, ROS-free.
+
+* ``LearnRepeatAgent``: the shape_planner node's learn and repeat
+  (``ballbot_planner.learn_repeat.LearnRepeat``) as a closed-loop agent: it sees each
+  period's estimated state, records while learning, and hands the repeat's plan to the
+  stack (the node publishes it on ``reference_trajectory``).
+* Scenarios, each returning its figures (every one measured on the simulator's ground
+  truth): ``learn_repeat_l`` (an L pushed, then repeated), ``teleop`` (a scripted twist
+  sequence), ``ramp_station`` (station keeping on an inclined floor), ``wall`` (driving
+  into a wall), ``shove_and_kick`` (pushes at the shoulder and at the ball).
+``bench/phri.py`` reports them; the tests assert on them.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ballbot_control.outer_loop import Reference
+from ballbot_dynamics.config import node_defaults
+
+from .closed_loop import ClosedLoop, CmdVel, Mode, Push, make_simulator, make_stack
+
+__all__ = ["LearnRepeatAgent", "learn_repeat_l", "teleop", "TeleopSegment"]
+
+
+def _reference(arrays) -> Reference:
+    return Reference(arrays.t, arrays.position, arrays.velocity, arrays.acceleration,
+                     arrays.body_angles, arrays.body_rates, arrays.body_accels)
+
+
+class LearnRepeatAgent:
+    """The shape_planner node's learn and repeat beside the control stack."""
+
+    def __init__(self, overrides: dict | None = None):
+        from ballbot_dynamics import load_model
+        from ballbot_planner.learn_repeat import LearnRepeat
+        from ballbot_planner.planning_service import PlanningService, ServiceConfig
+        values = {**node_defaults("ballbot_planner", "shape_planner"), **(overrides or {})}
+        config = ServiceConfig(**{k: values[k] for k in ServiceConfig.__dataclass_fields__})
+        planner = PlanningService(config).planner(values["repeat.model"],
+                                                  config.default_sample_period)
+        self.core = LearnRepeat.from_values(values, planner)
+        self.plans: list = []            # (t, RepeatPlan) handed to the stack
+        self.errors: list = []           # (t, text) repeats refused
+
+    def tick(self, loop: ClosedLoop, commands) -> None:
+        s = commands.state
+        plan = self.core.observe(s.stamp_ns * 1e-9, s.x, s.y, s.mode)
+        if plan is not None:
+            loop.stack.follow(_reference(plan.reference))
+            self.plans.append((loop.t, plan))
+            loop.events.append((loop.t, "shape_planner", plan.message))
+        elif self.core.error and s.mode == "repeat" and not self.errors:
+            self.errors.append((loop.t, self.core.error))
+            loop.events.append((loop.t, "shape_planner", f"repeat refused: {self.core.error}"))
+
+
+def _loop(seed: int = 0, hw: dict | None = None, controllers: dict | None = None,
+          agents=(), legs_down: bool = False) -> ClosedLoop:
+    sim = make_simulator(seed=seed, legs_down=legs_down, overrides=hw)
+    return ClosedLoop(sim, make_stack(sim, True, controllers), agents=agents)
+
+
+# ------------------------------------------------------------------------------ learn
+def learn_repeat_l(leg_x: float = 1.2, leg_y: float = 0.8, force: float = 30.0,
+                   seed: int = 0) -> dict:
+    """Push the robot along an L in learn mode (a steady push along +x, then along +y,
+    each long enough for the leg), then repeat it: the figures compare the repeated
+    ball path (truth, map) with the one recorded while learning."""
+    agent = LearnRepeatAgent()
+    loop = _loop(seed, agents=[agent])
+    speed = 0.32 * force / 30.0                      # m/s a steady push gives (learn_damping 1)
+    tx, ty = leg_x / speed, leg_y / speed
+    t_y = 2.0 + tx + 3.0
+    t_repeat = t_y + ty + 3.0
+    loop.run_until(t_repeat, [(1.0, Mode("learn")), (2.0, Push(force, 0.0, tx)),
+                              (t_y, Push(0.0, force, ty))])
+    i_learn = _first(loop, lambda k: loop.rec.mode[k] == "learn")
+    learned_xy = _truth_xy(loop, i_learn, len(loop.rec.t))
+    loop.apply(Mode("repeat"))
+    loop.run_until(t_repeat + 0.2)
+    if not agent.plans:
+        raise RuntimeError(f"no repeat plan: {agent.errors}")
+    t_plan, plan = agent.plans[0]
+    t_fwd = t_plan + plan.forward_start
+    loop.run_until(t_plan + plan.reference.duration + 3.0)
+    log = loop.log()
+    from ballbot_planner.learn_repeat import path_deviation
+    fwd = log.window(t_fwd, math.inf)
+    repeated = np.stack([log.truth["x"][fwd], log.truth["y"][fwd]], 1)
+    dev = path_deviation(repeated, learned_xy)
+    back_dev = path_deviation(learned_xy, repeated)
+    recorded = agent.core.recorder.path
+    return {"rms_deviation_m": float(np.sqrt(np.mean(dev ** 2))),
+            "max_deviation_m": float(np.max(dev)),
+            "rms_coverage_m": float(np.sqrt(np.mean(back_dev ** 2))),
+            "learned_length_m": float(recorded.length), "recorded_points": len(recorded),
+            "legs": len(plan.legs), "repeat_duration_s": plan.reference.duration,
+            "forward_start_s": plan.forward_start, "fallen": log.fallen,
+            "peak_lean_deg": float(np.degrees(np.max(log.lean()))),
+            "learned": learned_xy, "repeated": repeated, "log": log, "plan": plan}
+
+
+def _first(loop: ClosedLoop, predicate) -> int:
+    for k in range(len(loop.rec.t)):
+        if predicate(k):
+            return k
+    raise ValueError("no such tick")
+
+
+def _truth_xy(loop: ClosedLoop, i0: int, i1: int) -> np.ndarray:
+    return np.stack([loop.rec.truth["x"][i0:i1], loop.rec.truth["y"][i0:i1]], 1).astype(float)
+
+
+# ------------------------------------------------------------------------------ teleop
+@dataclass(frozen=True)
+class TeleopSegment:
+    """cmd_vel (vx, vy m/s heading frame, wz rad/s) at ``rate`` Hz for ``duration`` s."""
+    vx: float
+    vy: float
+    wz: float
+    duration: float
+
+
+TELEOP_SEQUENCE = (TeleopSegment(0.4, 0.0, 0.0, 4.0), TeleopSegment(0.0, 0.3, 0.5, 4.0),
+                   TeleopSegment(0.3, 0.0, 0.0, 4.0))
+
+
+def teleop(segments=TELEOP_SEQUENCE, rate: float = 20.0, start: float = 2.0, seed: int = 0,
+           settle: float = 2.0, stop_speed: float = 0.05) -> dict:
+    """A scripted twist sequence as teleop_twist_* publish it (``rate`` Hz while a key is
+    held), then silence. Figures per segment: the largest heading-frame velocity error
+    from 2 s after the segment's start to its end, relative to the commanded speed;
+    after the last twist: when the mode leaves teleop (the timeout), when the ball first
+    slows below ``stop_speed`` and when it stays below it."""
+    events, t = [], start
+    for seg in segments:
+        n = int(round(seg.duration * rate))
+        events += [(t + i / rate, CmdVel(seg.vx, seg.vy, seg.wz)) for i in range(n)]
+        t += seg.duration
+    last = events[-1][0]
+    loop = _loop(seed)
+    loop.run_until(last + settle + 1.0, events)
+    log = loop.log()
+    h, vx, vy = log.truth["heading"], log.truth["vx"], log.truth["vy"]
+    forward, left = np.cos(h) * vx + np.sin(h) * vy, -np.sin(h) * vx + np.cos(h) * vy
+    out = {"segments": []}
+    t = start
+    for seg in segments:
+        m = log.window(t + 2.0, t + seg.duration)
+        speed = math.hypot(seg.vx, seg.vy)
+        err = np.hypot(forward[m] - seg.vx, left[m] - seg.vy)
+        rate_err = np.abs(log.truth["yaw_rate"][m] - seg.wz)
+        out["segments"].append({"command": (seg.vx, seg.vy, seg.wz),
+                                "max_velocity_error": float(np.max(err) / speed),
+                                "max_yaw_rate_error": float(np.max(rate_err))})
+        t += seg.duration
+    timeout = node_defaults("ballbot_control", "leg_controller")["teleop_timeout"]
+    modes = log.mode_changes()
+    ended = [tm for tm, m in modes if tm > last and m != "teleop"]
+    speed = np.hypot(vx, vy)
+    after = log.t >= last + timeout
+    below = np.nonzero(after & (speed < stop_speed))[0]
+    above = np.nonzero(after & (speed >= stop_speed))[0]
+    out.update({
+        "timeout_s": timeout, "last_cmd_vel_s": last,
+        "teleop_end_after_timeout_s": (ended[0] - last - timeout) if ended else math.nan,
+        "first_below_stop_speed_s": float(log.t[below[0]] - last - timeout) if below.size else math.nan,
+        "settled_below_stop_speed_s": float(log.t[above[-1]] - last - timeout + log.t[1] - log.t[0])
+        if above.size else 0.0,
+        "speed_at_timeout": float(np.interp(last + timeout, log.t, speed)),
+        "peak_speed_after_timeout": float(np.max(speed[after])),
+        "final_mode": log.mode[-1], "fallen": log.fallen, "log": log,
+        "events": [e for e in log.events if e[1] in ("leg_controller", "outer_loop")]})
+    return out

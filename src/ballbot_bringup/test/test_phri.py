@@ -1,0 +1,37 @@
+"""Physical human-robot interaction in the closed loop (the issue's done-when scenarios;
+``./ballbot bench phri`` reports the same figures)."""
+import math
+
+import numpy as np
+import pytest
+
+from ballbot_bringup import phri
+
+
+def test_learn_an_l_by_pushing_then_repeat_it():
+    r = phri.learn_repeat_l()
+    assert not r["fallen"]
+    assert r["learned_length_m"] > 1.8 and r["legs"] == 4       # back (2 legs), then the L
+    assert r["rms_deviation_m"] <= 0.05                          # done when: RMS <= 5 cm
+    assert r["rms_coverage_m"] <= 0.05                           # and it covers the whole L
+    assert r["max_deviation_m"] < 0.1
+    # the recorded L: a leg along x, then one along y
+    xy = r["learned"]
+    assert xy[:, 0].max() > 1.0 and xy[:, 1].max() > 0.6
+    ends = r["repeated"][[0, -1]]
+    assert np.hypot(*(ends[0] - xy[0])) < 0.05 and np.hypot(*(ends[-1] - xy[-1])) < 0.05
+
+
+def test_teleop_tracks_the_twists_and_stops_after_the_timeout():
+    r = phri.teleop()
+    assert not r["fallen"]
+    for seg in r["segments"]:                                    # done when: within 10 % after 2 s
+        assert seg["max_velocity_error"] <= 0.10, seg
+        assert seg["max_yaw_rate_error"] <= 0.05 * max(1.0, abs(seg["command"][2]))
+    assert 0.0 <= r["teleop_end_after_timeout_s"] <= 0.011      # the stop starts at the timeout
+    assert r["first_below_stop_speed_s"] <= 0.6                  # the ball has come to rest
+    assert r["settled_below_stop_speed_s"] <= 1.5                # and stays
+    assert r["final_mode"] == "balance"
+    texts = [e[2] for e in r["events"]]
+    assert any("teleoperation from balance" in t for t in texts)
+    assert any("teleoperation ended" in t for t in texts)
