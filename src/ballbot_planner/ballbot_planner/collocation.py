@@ -19,12 +19,14 @@ Stopping: IPOPT's own convergence (tol 1e-8, the default), or earlier through an
 iteration callback as soon as an iterate is feasible (max constraint violation <=
 ``feasibility_tol``) and its SSE <= ``tolerance`` (Table 4.1: 1e-3 m^2).
 
-Fairness of the timing: ``CollocationPlanner(model, N)`` builds the NLP once (symbolic
-graph, the Opti object and the IPOPT instance, reported as ``setup_time``); ``solve``
-sets the desired trajectory (an Opti parameter) and a cold initial guess (the desired
-motion with zero shape and zero input, never the previous solution) and solves
-(``solve_time``). The shape planner is timed the same way (its compiled residual
-Functions are built once, ``ShapePlanner.prepare``; ``plan`` is timed).
+Fairness of the timing: ``CollocationPlanner(model, duration)`` builds the NLP of one
+duration (symbolic graph, the Opti object and the IPOPT instance, reported as
+``setup_time``: the per-problem set-up); ``solve`` sets the desired trajectory (an Opti
+parameter) and a cold initial guess (the desired motion with zero shape and zero input,
+never the previous solution) and solves (``solve_time``). A repeated problem (warm)
+costs ``solve_time``, a new duration (cold) ``setup_time + solve_time``. The shape
+planner's per-problem set-up (node layout, integration rows, shape map) is part of
+every ``ShapePlanner.plan``, so its warm and cold times are both ``plan`` calls.
 """
 from __future__ import annotations
 

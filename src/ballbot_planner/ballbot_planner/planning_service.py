@@ -3,22 +3,23 @@
 ``PlanningService.handle(request)`` validates a PlanShapeTrajectory request (any object
 with its field names), plans, and returns ``(plan, error)``: a ``ShapePlan`` and None, or
 None and a message naming the offending field. The node only converts to messages.
-The shape map comes from the configuration (``shape_map``: ``second_order`` by default,
-``thesis`` for the thesis's q_s = W K a). Planners are cached per (model, sample
-period); durations prepared at start-up use a whole compiled residual Function, others
-the per-node compiled one (no compile latency) unless ``compile_new_layouts``.
+``ServiceConfig`` holds the parameters of config/shape_planner.yaml (the node passes its
+declared values; the default is the file itself). Planners are cached per (model,
+sample period); every request takes the planner's cold path, so a duration nobody
+prepared costs no compilation.
 """
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 
 from ballbot_dynamics import MODEL_NAMES, load_model
 
 from . import weights as wlib
-from .shape_planner import AccelerationBounds, ArmConstraint, PlanningError, ShapePlanner
+from .shape_planner import (AccelerationBounds, ArmConstraint, PlanningError, ShapePlanner,
+                            planner_config)
 from .trajectories import AccelerationBoundError, Nonic, Spline, TrajectoryError
 
 __all__ = ["PlanningService", "ServiceConfig", "RequestError"]
@@ -30,22 +31,28 @@ class RequestError(ValueError):
 
 @dataclass
 class ServiceConfig:
-    default_sample_period: float = 0.01
-    min_sample_period: float = 0.001
-    max_samples: int = 20000
-    sse_period: float = 0.1
-    sse_tolerance: float = 1e-3
-    function_tolerance: float = 1e-6
-    max_iterations: int = 100
-    acceleration_bound_body: float = 2.0
-    acceleration_bound_arm: float = 0.082
-    switch_acceleration_tolerance: float = 0.005
-    weight_blend_time: float = 0.5
-    #: "second_order" (q_s = W (K a + K2 a''), the default) or "thesis" (q_s = W K a, 4.33)
-    shape_map: str = "second_order"
-    #: compile a whole residual Function for each new trajectory duration (gcc latency on
-    #: the first request of that duration) instead of the per-node compiled Function
-    compile_new_layouts: bool = False
+    """The service's parameters; names, units and meaning as in config/shape_planner.yaml."""
+
+    default_sample_period: float
+    min_sample_period: float
+    max_samples: int
+    sse_period: float
+    sse_tolerance: float
+    function_tolerance: float
+    max_iterations: int
+    acceleration_bound_body: float
+    acceleration_bound_arm: float
+    switch_acceleration_tolerance: float
+    weight_blend_time: float
+    shape_map: str
+    integration_intervals: int
+
+    @classmethod
+    def from_values(cls, values: dict | None = None) -> "ServiceConfig":
+        """From a parameter dict (e.g. the node's declared values; extra keys ignored),
+        by default the YAML's."""
+        values = planner_config() if values is None else values
+        return cls(**{f.name: values[f.name] for f in fields(cls)})
 
 
 def _floats(values, field: str) -> np.ndarray:
@@ -56,8 +63,8 @@ def _floats(values, field: str) -> np.ndarray:
 
 
 class PlanningService:
-    def __init__(self, config: ServiceConfig):
-        self.config = config
+    def __init__(self, config: ServiceConfig | None = None):
+        self.config = ServiceConfig.from_values() if config is None else config
         self._planners: dict[tuple, ShapePlanner] = {}
 
     def planner(self, model_name: str, sample_period: float) -> ShapePlanner:
@@ -71,7 +78,7 @@ class PlanningService:
                 function_tolerance=c.function_tolerance,
                 bounds=AccelerationBounds(c.acceleration_bound_body, c.acceleration_bound_arm,
                                           c.switch_acceleration_tolerance),
-                shape_map=c.shape_map, compile_layouts=c.compile_new_layouts)
+                shape_map=c.shape_map, integration_intervals=c.integration_intervals)
         return p
 
     def desired(self, req, nx: int):

@@ -17,8 +17,8 @@ evaluation instant of a duration that is not a multiple of the SSE period).
 ``Quadrature(nodes)`` holds the weights for node positions in any unit (the planner
 uses sample indices, so one set of weights serves every duration: velocities scale
 with h, positions with h^2). ``integrate(a, h)`` works in O(N) on (N, ...) arrays;
-``position_matrix(rows)`` gives the dense rows of the linear map a -> p used inside the
-compiled residual.
+``position_rows(rows)`` gives some rows of the linear map a -> p (the evaluation
+instants of the planner's residual) in O(len(rows) N), without the dense N x N map.
 """
 from __future__ import annotations
 
@@ -75,3 +75,27 @@ class Quadrature:
         Lv = np.vstack([np.zeros((1, n)), np.cumsum(Iv, axis=0)])
         Lp = np.vstack([np.zeros((1, n)), np.cumsum(self.ds[:, None] * Lv[:-1] + Ip, axis=0)])
         return Lv, Lp
+
+    def position_rows(self, rows) -> np.ndarray:
+        """Rows ``rows`` (increasing node positions) of Lp, (len(rows), N): p = h^2 Lp a.
+
+        p at node K is sum over segments k < K of (s_K - s_{k+1}) wv_k . a + wp_k . a
+        (the velocity increment of segment k carried to s_K, plus its own position
+        increment): each segment is scattered into the block of the first row it
+        precedes, and a cumulative sum over the rows completes the sums."""
+        rows = np.asarray(rows, dtype=int).ravel()
+        n = self.nodes.size
+        if rows.size and (np.any(np.diff(rows) < 0) or rows[0] < 0 or rows[-1] >= n):
+            raise ValueError("position_rows: rows must be increasing node positions")
+        segments = np.arange(n - 1)
+        block = np.searchsorted(rows, segments, side="right")      # first row after segment k
+        flat = (block[:, None] * n + self._gather).ravel()
+        size = (rows.size + 1) * n
+
+        def scatter(weights):
+            return np.bincount(flat, weights.ravel(), size).reshape(rows.size + 1, n)[:-1]
+
+        s_next = self.nodes[1:, None]
+        velocity = np.cumsum(scatter(self.wv), axis=0)
+        moment = np.cumsum(scatter(self.wv * s_next - self.wp), axis=0)
+        return self.nodes[rows, None] * velocity - moment

@@ -1,56 +1,49 @@
-"""The shape planner's compiled residual: ball-position errors and their Jacobian.
+"""The shape planner's residual: ball-position errors and their Jacobian, for any problem,
+with nothing compiled per problem.
 
-One CasADi Function per (model, shape map, free K rows, node layout) computes, in one
-native call, everything a Levenberg-Marquardt iteration needs:
+Split by what depends on the problem:
 
-    inputs   theta (n_p,)   free entries of K (and K2 for the second-order map),
-             D (n_d, N_n)   per node: a, a', a'' (, b, b', b''), W, W', W'', q^c, q^c', q^c''
-             h              the sample period (s) of the planning grid (nodes are sample
-                            indices, so the layout is duration-free)
-             pd (n_x, N_e)  desired ball position at the evaluation instants
-             pv0 (n_x, 2)   desired ball position and velocity at t = 0
-    outputs  res (n_x, N_e) pd - p^p, the predicted ball-position error
-             dpos (n_x, n_p N_e)  d p^p / d theta (column p + n_p e for instant e)
-             G (n_x, N_n)   q_x'' = Gamma(q_s, q_s', q_s'') at the nodes
-             qs, qsd, qsdd (n_s, N_n) the planned shape at the nodes
-             dG (n_x n_p, N_n), dqsdd (n_s n_p, N_n)  (for the acceleration objective)
-             cost           |res|^2 (the SSE), and with the Jacobian
-             H, g           J^T J and J^T res for J = -d p^p / d theta (Gauss-Newton)
-             step, predicted  the LM step -(H + lam diag(H))^-1 g for the input damping
-                            lam and the decrease of the SSE the linear model predicts
-             res_t, cost_t  the residual and SSE at theta + step (the fused trial)
+* Problem-independent, compiled once per model (``gamma_nodes``): Gamma and its
+  Jacobian at one node, z = [q_s; q_s'; q_s''] (3 n_s) ->
+  [q_x'' (n_x); d q_x'' / d z (n_x x 3 n_s, row-major)], and Gamma alone. Both are C
+  with a loop over the nodes (``ballbot_dynamics.compiled.compiled_nodes``): one native
+  call for any number of nodes, cached on disk (``build_cache``, run by
+  ``./ballbot setup``), so a fresh process only loads them. They do not depend on the
+  shape map either: the map only changes how the gains enter z, which is linear.
+* Problem-dependent, built in numpy per request (``affine_shape``, ``ShapeResidual``):
+  the node layout and its integration rows, the desired trajectory's derivatives at the
+  nodes, and the affine map from the free gains theta (entries of K, then of K2) to
+  the shape at the nodes, z(theta) = z_0 + S theta:
 
-The shape at a node is q_s = q^c + W U with U = K a (+ K2 b), U' = K a' (+ K2 b'),
-U'' = K a'' (+ K2 b''), b = a'' of the desired motion (= a'' of the net acceleration
-without arm constraints; with them the sampled constraint term is left out of the K2
-input: its 4th derivative would be numerical noise): linear in theta. The predicted
-ball position is
+      q_s = q^c + W U,  q_s' = q^c' + W' U + W U',  q_s'' = q^c'' + W'' U + 2 W' U' + W U''
+
+  with U = K a (+ K2 b) and its derivatives (b = a'' of the desired motion, the
+  second-order map's input). The chain rule to the gains is d q_x''/d theta = J S per
+  node (J from the compiled Jacobian).
+
+The predicted ball position at the evaluation instants t_e,
 
     p^p(t_e) = (p^d(0) - P_s q_s(0)) + t_e (p^d'(0) - P_s q_s'(0)) + P_s q_s(t_e)
-               + h^2 P_x (Lp G^T)_e,
+               + h^2 P_x (Lp q_x'')_e,
 
-the double integral being the constant linear map Lp of ``Quadrature`` (the exact
-integral of the piecewise-cubic interpolant of Gamma), applied to each column as its
-banded O(N) recursion with constant weights (a dense constant matrix product is O(N^2)
-and slow in generated C). Gamma and d Gamma / d theta come
-from one SX Function per node (reverse-mode AD through the model's Gamma), mapped over
-the nodes; the residual-only variant skips the derivatives (used when the initial guess
-may already meet the tolerance). ``compiled`` turns both into C once (cached on disk).
-With ``whole=False`` only the per-node Function is compiled (once per model, map and
-free rows) and the per-layout wrapper runs in CasADi's virtual machine: a few tens of
-microseconds slower per call, but a new duration costs no C compilation (the service
-uses it for layouts it has not prepared).
+is affine in theta except for the double integral of q_x'' (``Quadrature.position_rows``,
+the exact integral of the piecewise-cubic interpolant of Gamma), so a residual
+evaluation is one native call plus a few matrix products; with the Jacobian, one
+native call more expensive and one batched product J S. ``evaluate`` returns the cost,
+the SSE (m^2) and, with the Jacobian, the Gauss-Newton H = J^T J and g = J^T r.
 """
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
 
-from ballbot_dynamics.compiled import compiled
+from ballbot_dynamics import load_model
+from ballbot_dynamics.compiled import compiled_nodes
 
-from .quadrature import Quadrature
-
-__all__ = ["ResidualFunction", "n_derivatives"]
+__all__ = ["GammaNodes", "gamma_nodes", "build_cache", "FreeGains", "affine_shape",
+           "ShapeResidual", "Evaluation", "n_derivatives"]
 
 
 def n_derivatives(shape_map: str) -> int:
@@ -59,205 +52,195 @@ def n_derivatives(shape_map: str) -> int:
     return 3 if shape_map == "thesis" else 6
 
 
-def _sample_function(model, shape_map: str, params, ns: int, nx: int, jacobian: bool):
-    nd = n_derivatives(shape_map)
-    npar = len(params)
-    th = ca.SX.sym("theta", npar)
-    d = ca.SX.sym("d", nd * nx + 3 * ns * ns + 3 * ns)
-    a = [d[k * nx:(k + 1) * nx] for k in range(nd)]
-    o = nd * nx
-    W, Wd, Wdd = (ca.reshape(d[o + k * ns * ns:o + (k + 1) * ns * ns], ns, ns) for k in range(3))
-    o += 3 * ns * ns
-    qc, qcd, qcdd = (d[o + k * ns:o + (k + 1) * ns] for k in range(3))
-    K = ca.SX.zeros(ns, nx)
-    K2 = ca.SX.zeros(ns, nx)
-    for i, (which, r, c) in enumerate(params):
-        if which == 0:
-            K[r, c] = th[i]
+class GammaNodes:
+    """Gamma at many nodes for one model: ``value(z)`` -> (N, n_x); ``with_jacobian(z)`` ->
+    ((N, n_x), (N, n_x, 3 n_s)); z (N, 3 n_s) rows [q_s, q_s', q_s''] (rad, rad/s, rad/s^2)."""
+
+    def __init__(self, model, native: bool | None = None):
+        self.ns, self.nx = ns, nx = len(model.shape_idx), len(model.position_idx)
+        z = ca.SX.sym("z", 3 * ns)
+        G = model.f_gamma(z[:ns], z[ns:2 * ns], z[2 * ns:])
+        J = ca.jacobian(G, z)
+        # renamed: a C function called "gamma" clashes with the C library's gamma()
+        value = ca.Function(f"{model.name}_planner_gamma_node", [z], [ca.densify(G)])
+        jac = ca.Function(f"{model.name}_planner_gamma_jacobian_node", [z],
+                          [ca.densify(ca.vertcat(G, ca.vec(J.T)))])
+        self._value = compiled_nodes(value, native)
+        self._jacobian = compiled_nodes(jac, native)
+
+    @property
+    def native(self) -> bool:
+        return self._value.native and self._jacobian.native
+
+    @property
+    def libraries(self) -> list:
+        """Paths of the compiled libraries in the disk cache (empty without a compiler)."""
+        return [b.library for b in (self._value, self._jacobian) if b.library is not None]
+
+    def value(self, z: np.ndarray) -> np.ndarray:
+        return self._value(z)
+
+    def with_jacobian(self, z: np.ndarray):
+        out = self._jacobian(z)
+        n = out.shape[0]
+        return out[:, :self.nx], out[:, self.nx:].reshape(n, self.nx, 3 * self.ns)
+
+
+_GAMMA_NODES: dict = {}
+
+
+def gamma_nodes(model, native: bool | None = None) -> GammaNodes:
+    """The model's ``GammaNodes`` (built or loaded once per process and model)."""
+    key = (model.name, id(model), native)
+    g = _GAMMA_NODES.get(key)
+    if g is None:
+        g = _GAMMA_NODES[key] = GammaNodes(model, native)
+    return g
+
+
+def build_cache(names) -> list:
+    """Compile (or find) the node libraries of these models in the disk cache; returns
+    their paths. ``./ballbot setup`` runs it for every model."""
+    paths = []
+    for name in names:
+        paths += gamma_nodes(load_model(name)).libraries
+    return paths
+
+
+@dataclass(frozen=True, eq=False)
+class FreeGains:
+    """The free gains theta: the entries (``rows``, ``cols``) of K, then, for the
+    second-order map, the same entries of K2. ``shape_rows`` (n_p,) is the shape row of
+    each entry; ``input_columns`` (3, n_p) the columns of the map inputs (N_n, n_d n_x)
+    each entry multiplies in U, U', U'' (a, a', a'' for K; b, b', b'' for K2)."""
+
+    rows: np.ndarray
+    cols: np.ndarray
+    shape_rows: np.ndarray
+    input_columns: np.ndarray
+
+    @classmethod
+    def of(cls, used_rows, nx: int, shape_map: str) -> "FreeGains":
+        """All columns of the shape rows ``used_rows`` (those the weights select)."""
+        rows = np.repeat(np.asarray(used_rows, dtype=int), nx)
+        cols = np.tile(np.arange(nx), len(used_rows))
+        blocks = 2 if shape_map == "second_order" else 1
+        which = np.repeat(np.arange(blocks), rows.size)
+        c = np.tile(cols, blocks)
+        input_columns = np.stack([(3 * which + k) * nx + c for k in range(3)])
+        return cls(rows, cols, np.tile(rows, blocks), input_columns)
+
+    @property
+    def size(self) -> int:
+        return self.shape_rows.size
+
+
+def affine_shape(gains: FreeGains, A: np.ndarray, W, Wd=None, Wdd=None, constraint=None):
+    """The shape at the nodes as z(theta) = base + gain @ theta.
+
+    ``A`` (N_n, n_d, n_x) the map inputs a, a', a'' (then b, b', b''), q_x units;
+    ``W`` (n_s, n_s) constant weights, or (N_n, n_s, n_s) per node with ``Wd``, ``Wdd``
+    its time derivatives; ``constraint`` None or (q^c, q^c', q^c'') each (N_n, n_s).
+    Returns base (N_n, 3, n_s) or None (no constraint: zero) and gain (N_n, 3, n_s, n_p).
+    """
+    inputs = A.reshape(A.shape[0], -1)[:, gains.input_columns]       # (N_n, 3, n_p)
+    rows = gains.shape_rows
+    W = np.asarray(W, dtype=float)
+    if W.ndim == 2:
+        gain = W[:, rows] * inputs[:, :, None, :]
+    else:
+        Wr, Wdr, Wddr = W[:, :, rows], Wd[:, :, rows], Wdd[:, :, rows]
+        u, u1, u2 = (inputs[:, None, k] for k in range(3))          # (N_n, 1, n_p)
+        gain = np.stack([Wr * u, Wdr * u + Wr * u1, Wddr * u + 2.0 * Wdr * u1 + Wr * u2],
+                        axis=1)
+    base = None if constraint is None else np.stack(
+        [np.asarray(c, dtype=float) for c in constraint], axis=1)
+    return base, gain
+
+
+@dataclass
+class Evaluation:
+    """One residual evaluation: ``cost`` the objective, ``sse`` the position SSE (m^2),
+    ``residual`` (N_e, n_x) p^d - p^p at the evaluation instants (m); with the Jacobian
+    ``jacobian`` (N_e n_x or the acceleration rows, n_p) d r / d theta of the objective's
+    residual, ``H`` = J^T J and ``g`` = J^T r."""
+
+    cost: float
+    sse: float
+    residual: np.ndarray
+    jacobian: np.ndarray | None = None
+    H: np.ndarray | None = None
+    g: np.ndarray | None = None
+
+
+class ShapeResidual:
+    """Ball-position errors at the evaluation instants as a function of the free gains.
+
+    ``gamma`` the model's ``GammaNodes``; ``P_x``, ``P_s`` the position map; ``base``
+    (or None), ``gain`` from ``affine_shape``; ``integration`` (N_e, N_n) rows of
+    ``Quadrature``'s Lp at the evaluation instants (sample-index units), ``h`` (s) the
+    sample period, ``t_eval`` (N_e,) s, ``eval_pos`` their positions among the nodes,
+    ``pd`` (N_e, n_x) desired ball positions there, ``pv0`` (2, n_x) the desired position
+    and velocity at t = 0. ``acceleration`` (optional): (target q_x'' (N_n, n_x), sqrt of
+    the node weights (N_n, 1)) for the thesis's acceleration objective (4.34).
+    """
+
+    def __init__(self, gamma: GammaNodes, P_x, P_s, base, gain, integration, h: float,
+                 t_eval, eval_pos, pd, pv0, acceleration=None):
+        self.gamma = gamma
+        self.n_nodes, _, self.ns, self.npar = gain.shape
+        self.nx = P_x.shape[0]
+        self.integration = integration
+        #: the double integral's scale and the position map in one: p = P_x h^2 (Lp q_x'')
+        self.P_x_h2 = np.asarray(P_x, dtype=float) * (h * h)
+        self.base = None if base is None else base.reshape(self.n_nodes, 3 * self.ns)
+        self.gain = gain.reshape(self.n_nodes, 3 * self.ns, self.npar)
+        Ps = np.asarray(P_s, dtype=float)
+        t = np.asarray(t_eval, dtype=float)[:, None]
+        # p^p minus the integral, affine in theta: offset (N_e, n_x) + slope (N_e, n_x, n_p)
+        offset = pv0[0] + t * pv0[1]
+        if base is not None:
+            offset = offset + (base[eval_pos, 0] - base[0, 0]) @ Ps.T - t * (base[0, 1] @ Ps.T)
+        self.slope = (np.matmul(Ps, gain[eval_pos, 0] - gain[0, 0])
+                      - t[:, :, None] * (Ps @ gain[0, 1]))
+        self.target = pd - offset
+        self.acceleration = None
+        if acceleration is not None:
+            desired_qxdd, root_weights = acceleration
+            PiPs = np.linalg.solve(P_x, Ps)
+            self.acceleration = (np.asarray(desired_qxdd, dtype=float), root_weights, PiPs)
+
+    def shape(self, theta) -> np.ndarray:
+        """z (N_n, 3 n_s) at the nodes for gains theta."""
+        z = self.gain @ theta
+        return z if self.base is None else z + self.base
+
+    def evaluate(self, theta, jacobian: bool) -> Evaluation:
+        z = self.shape(theta)
+        if not jacobian:
+            G = self.gamma.value(z)
+            residual = self.target - self.slope @ theta - (self.integration @ G) @ self.P_x_h2.T
+            sse = float(np.vdot(residual, residual))
+            if self.acceleration is None:
+                return Evaluation(sse, sse, residual)
+            r = self._acceleration_residual(z, G)
+            return Evaluation(float(r @ r), sse, residual)
+        G, J = self.gamma.with_jacobian(z)
+        dG = np.matmul(J, self.gain)                                  # (N_n, n_x, n_p)
+        residual = self.target - self.slope @ theta - (self.integration @ G) @ self.P_x_h2.T
+        sse = float(np.vdot(residual, residual))
+        integrated = (self.integration @ dG.reshape(self.n_nodes, -1)).reshape(-1, self.nx, self.npar)
+        if self.acceleration is None:
+            r = residual.ravel()
+            Jr = -(self.slope + np.matmul(self.P_x_h2, integrated)).reshape(-1, self.npar)
         else:
-            K2[r, c] = th[i]
-    U = ca.mtimes(K, a[0])
-    U1 = ca.mtimes(K, a[1])
-    U2 = ca.mtimes(K, a[2])
-    if nd == 6:
-        U = U + ca.mtimes(K2, a[3])
-        U1 = U1 + ca.mtimes(K2, a[4])
-        U2 = U2 + ca.mtimes(K2, a[5])
-    qs = qc + ca.mtimes(W, U)
-    qsd = qcd + ca.mtimes(Wd, U) + ca.mtimes(W, U1)
-    qsdd = qcdd + ca.mtimes(Wdd, U) + 2 * ca.mtimes(Wd, U1) + ca.mtimes(W, U2)
-    G = model.f_gamma(qs, qsd, qsdd)
-    outs = [G, qs, qsd, qsdd]
-    if jacobian:
-        outs += [ca.vec(ca.jacobian(G, th)), ca.vec(ca.jacobian(qs, th)),
-                 ca.vec(ca.jacobian(qsd, th)), ca.vec(ca.jacobian(qsdd, th))]
-    outs = [ca.densify(x) for x in outs]
-    tag = "jac" if jacobian else "res"
-    return ca.Function(f"{model.name}_{shape_map}_node_{tag}_{npar}", [th, d], outs)
+            r = self._acceleration_residual(z, G)
+            _, root_weights, PiPs = self.acceleration
+            dqsdd = self.gain[:, 2 * self.ns:]
+            Jr = -(root_weights[:, :, None] * (np.matmul(PiPs, dqsdd) + dG)).reshape(-1, self.npar)
+        return Evaluation(float(r @ r), sse, residual, Jr, Jr.T @ Jr, Jr.T @ r)
 
-
-_NODE_FUNCTIONS: dict = {}
-
-
-def node_function(model, shape_map, params, ns, nx, jacobian, native):
-    """The per-node Function compiled on its own (shared by all layouts of a model, map
-    and free rows): the ``whole=False`` variant, whose per-layout wrapper runs in
-    CasADi's virtual machine, so a new duration needs no C compilation."""
-    key = (model.name, id(model), shape_map, tuple(params), bool(jacobian), native)
-    f = _NODE_FUNCTIONS.get(key)
-    if f is None:
-        f = _NODE_FUNCTIONS[key] = compiled(
-            _sample_function(model, shape_map, params, ns, nx, jacobian), native)
-    return f
-
-
-class ResidualFunction:
-    """Residual (and Jacobian) of the ball-position errors for one layout (see module)."""
-
-    def __init__(self, model, P_x, P_s, shape_map: str, params, nodes, eval_pos,
-                 native: bool | None = None, whole: bool = True):
-        self.ns, self.nx = ns, nx = P_s.shape[1], P_x.shape[0]
-        self.params = list(params)
-        self.npar = npar = len(self.params)
-        k_entries = [(r, c) for w, r, c in self.params if w == 0]
-        self.rows = np.array([r for r, _ in k_entries], dtype=int)   # K entries of theta
-        self.cols = np.array([c for _, c in k_entries], dtype=int)   # (K2 entries follow)
-        self.static = None          # tag of the constant part of D last written
-        self.guess_met = True       # did the last initial guess meet the tolerance?
-        self.theta0, self.theta0_for = None, None   # cached default initial guess
-        self.nodes = np.asarray(nodes, dtype=int)
-        self.eval_pos = np.asarray(eval_pos, dtype=int)       # positions in ``nodes``
-        self.Nn, self.Ne = Nn, Ne = self.nodes.size, self.eval_pos.size
-        self.nd = n_derivatives(shape_map)
-        self.ndata = self.nd * nx + 3 * ns * ns + 3 * ns
-        self.quadrature = Q = Quadrature(self.nodes)
-        # the double integral a -> p at the evaluation instants, one column at a time: the
-        # banded O(N) recursion of ``Quadrature`` with constant weights (sample-index units)
-        g = ca.SX.sym("g", Nn)
-        v, p = ca.SX(0), [ca.SX(0)]
-        for k in range(Nn - 1):
-            st = [int(j) for j in Q._gather[k]]
-            inc_v = sum(float(Q.wv[k, i]) * g[j] for i, j in enumerate(st))
-            inc_p = sum(float(Q.wp[k, i]) * g[j] for i, j in enumerate(st))
-            p.append(p[-1] + float(Q.ds[k]) * v + inc_p)
-            v = v + inc_v
-        integ = ca.Function(f"{model.name}_planner_integral_{Nn}n_{Ne}e", [g],
-                            [ca.vertcat(*[p[int(i)] for i in self.eval_pos])])
-        s_e = ca.DM(self.nodes[self.eval_pos].astype(float)).T  # (1, Ne), sample-index units
-        Px, Ps = ca.DM(P_x), ca.DM(P_s)
-        name = f"{model.name}_{shape_map}_residual_{npar}p_{Nn}n_{Ne}e"
-
-        def build(jacobian: bool):
-            if whole:
-                node_f = _sample_function(model, shape_map, self.params, ns, nx, jacobian)
-            else:
-                node_f = node_function(model, shape_map, self.params, ns, nx, jacobian, native)
-            mapped = node_f.map(Nn)
-            th = ca.MX.sym("theta", npar)
-            D = ca.MX.sym("D", self.ndata, Nn)
-            h = ca.MX.sym("h")
-            pd = ca.MX.sym("pd", nx, Ne)
-            pv0 = ca.MX.sym("pv0", nx, 2)
-            lam = ca.MX.sym("lam")
-            outs = mapped(ca.repmat(th, 1, Nn), D)
-            G, QS, QSD, QSDD = outs[:4]
-            t_e = h * s_e
-
-            def residual(G, QS, QSD):
-                IIG = integ(G.T).T                              # (nx, Ne)
-                pos = (ca.repmat(pv0[:, 0] - ca.mtimes(Ps, QS[:, 0]), 1, Ne)
-                       + ca.mtimes(pv0[:, 1] - ca.mtimes(Ps, QSD[:, 0]), t_e)
-                       + ca.mtimes(Ps, QS[:, self.eval_pos.tolist()])
-                       + h * h * ca.mtimes(Px, IIG))
-                return pd - pos
-
-            res = residual(G, QS, QSD)
-            result = [res, G, QS, QSD, QSDD, ca.sumsqr(res)]
-            names = ["res", "G", "qs", "qsd", "qsdd", "cost"]
-            if jacobian:
-                dG, dQS, dQSD, dQSDD = outs[4:]
-                dIIG = ca.reshape(integ.map(nx * npar)(dG.T).T, nx, npar * Ne)
-                dqs_e = ca.reshape(dQS[:, self.eval_pos.tolist()], ns, npar * Ne)
-                dqs0 = ca.reshape(dQS[:, 0], ns, npar)
-                dqsd0 = ca.reshape(dQSD[:, 0], ns, npar)
-                tt = ca.repmat(ca.kron(t_e, ca.DM.ones(1, npar)), nx, 1)
-                dpos = (h * h * ca.mtimes(Px, dIIG) + ca.mtimes(Ps, dqs_e)
-                        - ca.repmat(ca.mtimes(Ps, dqs0), 1, Ne)
-                        - tt * ca.repmat(ca.mtimes(Ps, dqsd0), 1, Ne))
-                # Gauss-Newton normal equations: J = -d pos/d theta, rows (instant, axis)
-                JT = -ca.reshape(dpos.T, npar, Ne * nx)
-                H = ca.mtimes(JT, JT.T)
-                g = ca.mtimes(JT, ca.vec(res.T))
-                # the Levenberg-Marquardt step for the damping lam (Marquardt scaling with
-                # a floored diagonal), LDL^T solve, and the decrease the model predicts
-                dH = ca.diag(H)
-                dH = ca.fmax(dH, 1e-12 * (1 + ca.mmax(dH)))
-                step = -ca.solve(H + lam * ca.diag(dH), g, "ldl")
-                predicted = -(2 * ca.dot(g, step) + ca.dot(step, ca.mtimes(H, step)))
-                # fused trial: the residual at theta + step (no derivatives), so a
-                # Gauss-Newton iteration that is accepted costs this one native call
-                if whole:
-                    node_r = _sample_function(model, shape_map, self.params, ns, nx, False)
-                else:
-                    node_r = node_function(model, shape_map, self.params, ns, nx, False, native)
-                outs_t = node_r.map(Nn)(ca.repmat(th + step, 1, Nn), D)
-                res_t = residual(outs_t[0], outs_t[1], outs_t[2])
-                result += [dpos, dG, dQSDD, H, g, step, predicted, res_t, ca.sumsqr(res_t)]
-                names += ["dpos", "dG", "dqsdd", "H", "g", "step", "predicted", "res_t", "cost_t"]
-            args, arg_names = [th, D, h, pd, pv0], ["theta", "D", "h", "pd", "pv0"]
-            if jacobian:
-                args, arg_names = args + [lam], arg_names + ["lam"]
-            f = ca.Function(name + ("_jac" if jacobian else "_res"), args, result, arg_names,
-                            names)
-            return compiled(f, native) if whole else f
-
-        self.whole = whole
-        self.theta = np.zeros(npar)
-        self.D = np.zeros((Nn, self.ndata))                      # column-major (ndata, Nn)
-        self.h = np.zeros(1)
-        self.pd = np.zeros((Ne, nx))
-        self.pv0 = np.zeros((2, nx))
-        self.lam = np.zeros(1)
-        self._calls = {}
-        for jac in (False, True):
-            f = build(jac)
-            buf, ev = f.buffer()
-            outs = {"res": np.zeros((Ne, nx)), "G": np.zeros((Nn, nx)), "qs": np.zeros((Nn, ns)),
-                    "qsd": np.zeros((Nn, ns)), "qsdd": np.zeros((Nn, ns)), "cost": np.zeros(1)}
-            if jac:
-                outs["dpos"] = np.zeros((Ne, npar, nx))
-                outs["dG"] = np.zeros((Nn, npar, nx))
-                outs["dqsdd"] = np.zeros((Nn, npar, ns))
-                outs["H"] = np.zeros((npar, npar))
-                outs["g"] = np.zeros(npar)
-                outs["step"] = np.zeros(npar)
-                outs["predicted"] = np.zeros(1)
-                outs["res_t"] = np.zeros((Ne, nx))
-                outs["cost_t"] = np.zeros(1)
-            for i, a in enumerate((self.theta, self.D, self.h, self.pd, self.pv0)
-                                  + ((self.lam,) if jac else ())):
-                buf.set_arg(i, memoryview(a))
-            for i, key in enumerate(outs):
-                buf.set_res(i, memoryview(outs[key]))
-            self._calls[jac] = (buf, ev, outs, f)
-        self.layout = self.slices()
-
-    # data layout of one node row of D
-    def slices(self):
-        nx, ns, nd = self.nx, self.ns, self.nd
-        o = nd * nx
-        return {"a": [slice(k * nx, (k + 1) * nx) for k in range(nd)],
-                "W": slice(o, o + ns * ns), "Wd": slice(o + ns * ns, o + 2 * ns * ns),
-                "Wdd": slice(o + 2 * ns * ns, o + 3 * ns * ns),
-                "qc": slice(o + 3 * ns * ns, o + 3 * ns * ns + ns),
-                "qcd": slice(o + 3 * ns * ns + ns, o + 3 * ns * ns + 2 * ns),
-                "qcdd": slice(o + 3 * ns * ns + 2 * ns, o + 3 * ns * ns + 3 * ns)}
-
-    def __call__(self, theta, jacobian: bool, lam: float = 1e-3):
-        """Evaluate at theta (D, h, pd, pv0 already filled). Returns the output dict
-        (views into the buffers: copy what must survive the next call)."""
-        self.theta[:] = theta
-        self.lam[0] = lam
-        buf, ev, outs, _ = self._calls[bool(jacobian)]
-        ev()
-        return outs
+    def _acceleration_residual(self, z, G) -> np.ndarray:
+        desired_qxdd, root_weights, PiPs = self.acceleration
+        qsdd = z[:, 2 * self.ns:]
+        return (root_weights * (desired_qxdd - qsdd @ PiPs.T - G)).ravel()

@@ -39,59 +39,71 @@ y = r (theta_y - phi_x); cart-pole: p = x); the planner checks this. Then:
   position: no small-shape approximation x ~ r theta). The integration is fourth order
   (``quadrature``: the exact double integral of the piecewise-cubic interpolant of
   Gamma), so Gamma is only evaluated at *integration nodes*: the evaluation instants,
-  refined to at least ``integration_intervals`` (100) intervals (for Table 4.1's 10 s
+  refined to at least ``integration_intervals`` intervals (for Table 4.1's 10 s
   motion: the 101 evaluation instants themselves); with a per-phase W or arm
   constraints every sample instant is a node.
 * objective: the sum of squared ball-position errors (m^2) at the evaluation instants
-  t = 0, sse_period, 2 sse_period, ... (default 0.1 s: the 101 points of Table 4.1's
-  10 Hz collocation), the same SSE the collocation baseline minimises. The thesis's
+  t = 0, sse_period, 2 sse_period, ... (0.1 s: the 101 points of Table 4.1's 10 Hz
+  collocation), the same SSE the collocation baseline minimises. The thesis's
   acceleration objective (4.34) is available as ``objective="acceleration"``.
-* fast path (``residual``): per (model, shape map, free K rows, node layout) ONE
-  compiled CasADi Function returns the residual vector and its Jacobian w.r.t. the free
-  K (and K2) entries in one native call (Gamma mapped over the nodes, the double
-  integration as a constant linear map), together with J^T J, J^T r and the LM step for
-  the current damping; its cost is paid once (``prepare``, reported as set-up time; the
-  C library is cached on disk). ``compile_layouts=False`` (the service) uses, for
-  durations not prepared, a per-node compiled Function in a VM wrapper instead.
-* optimisation: a small Levenberg-Marquardt loop in numpy over the entries of K (and
-  K2) in the rows of the shape sets W uses (1-24 unknowns, nearly linear: typically one
-  iteration, two native calls). The first evaluation is residual-only when the last
-  plan of the same structure met the tolerance with its initial guess; a trial step
-  the linear model predicts to meet the tolerance is evaluated residual-only. It stops as
-  soon as SSE <= tolerance (Table 4.1: 1e-3 m^2), or at convergence: the Gauss-Newton
-  model predicts, or an accepted step achieves, a decrease below function_tolerance
-  (1 + objective) (default 1e-6), or max_iterations. With one shape set the thesis map
-  cannot remove the leading error (proportional to p''^d(t)), so the single-set models
-  converge above 1e-3 m^2 at 10 Hz with ``"thesis"``; the SSE reached is reported.
-* output: the ``ShapePlan`` holds K, K2, the SSE and the fast path's predicted ball
-  position at the evaluation instants (``eval_position``); the arrays on the sample grid
-  (shape, predicted q_x, ball position/velocity/acceleration, desired) are computed on
-  first access (one Gamma evaluation per sample, fourth-order integration), so a
-  caller that needs only the gains or the evaluation instants does not pay for them.
+* cold path (``residual``): nothing is compiled per problem. Gamma and its Jacobian at
+  one node are compiled once per model (a C loop over any number of nodes, cached on
+  disk and built by ``./ballbot setup``); what depends on the request (node layout,
+  integration rows, the desired derivatives at the nodes, the affine map from the
+  gains to the shape and the chain rule to them) is built in numpy per plan, so a
+  duration never seen before costs what a repeated one does.
+* optimisation (``levenberg_marquardt``): a small Levenberg-Marquardt loop over the
+  entries of K (and K2) in the rows of the shape sets W uses (1-24 unknowns, nearly
+  linear: typically one iteration, two native calls). Trial steps are evaluated
+  residual-only (Gamma alone), the Jacobian only where a step is accepted and the
+  search goes on; the first evaluation is residual-only too when the last plan of the
+  same structure met the tolerance with its initial guess. It stops as soon as SSE <= tolerance (Table 4.1: 1e-3 m^2),
+  or at convergence: the Gauss-Newton model predicts, or an accepted step achieves, a
+  decrease below function_tolerance (1 + objective), or max_iterations. With one shape
+  set the thesis map cannot remove the leading error (proportional to p''^d(t)), so the
+  single-set models converge above 1e-3 m^2 at 10 Hz with ``"thesis"``; the SSE
+  reached is reported.
+* output: the ``ShapePlan`` holds K, K2, the SSE and the predicted ball position at the
+  evaluation instants (``eval_position``); the arrays on the sample grid (shape,
+  predicted q_x, ball position/velocity/acceleration, desired) are computed on first
+  access (one Gamma evaluation per sample, fourth-order integration), so a caller that
+  needs only the gains or the evaluation instants does not pay for them.
+
+Parameters: every default (sample period, SSE period and tolerance, LM limits, bounds,
+shape map, integration intervals) is read from ``config/shape_planner.yaml``, the file
+the ``shape_planner`` node declares its parameters from; constructor arguments override.
 """
 from __future__ import annotations
 
 import math
 import time
 from dataclasses import dataclass
-from typing import Sequence
+from typing import Callable, Sequence
 
 import casadi as ca
 import numpy as np
 from scipy.linalg.lapack import dposv as _posv
 
+from ballbot_common.node_params import node_defaults
 from ballbot_dynamics import shape
-from ballbot_dynamics.compiled import compiled
 
 from . import weights as wlib
 from .quadrature import Quadrature
-from .residual import ResidualFunction, n_derivatives, node_function
+from .residual import (Evaluation, FreeGains, ShapeResidual, affine_shape, gamma_nodes,
+                       n_derivatives)
 from .trajectories import AccelerationBoundError, Nonic, Sampled, TrajectoryError, derivatives
 
 __all__ = ["ShapePlanner", "ShapePlan", "AccelerationBounds", "ArmConstraint", "PlanningError",
-           "double_integral", "SHAPE_MAPS"]
+           "double_integral", "SHAPE_MAPS", "planner_config", "levenberg_marquardt", "LMResult"]
 
 SHAPE_MAPS = ("second_order", "thesis")
+PACKAGE = "ballbot_planner"
+CONFIG_NODE = "shape_planner"
+
+
+def planner_config() -> dict:
+    """The planner's parameters as in config/shape_planner.yaml (flattened)."""
+    return node_defaults(PACKAGE, CONFIG_NODE)
 
 
 class PlanningError(ValueError):
@@ -102,16 +114,23 @@ class PlanningError(ValueError):
 class AccelerationBounds:
     """Peak desired ball acceleration (m/s^2) each shape set may produce (4.2.6).
 
-    ``body``: the unactuated (body) set, about 2 m/s^2 (13.4 deg of lean). ``arm``: each
-    actuated (arm) set, 0.082 m/s^2 (the thesis's bound, an arm angle of about 85 deg;
-    one arm of the Table A.1 model reaches 0.075 m/s^2 at 85 deg). A set's share of the
-    acceleration is W_j(t) a(t); the peak is the Euclidean norm over the axes.
+    ``body``: the unactuated (body) set (the configured bound corresponds to about 13.4
+    deg of lean). ``arm``: each actuated (arm) set (the thesis's bound, an arm angle of
+    about 85 deg; one arm of the Table A.1 model reaches 0.075 m/s^2 at 85 deg).
+    ``switch``: the ball acceleration allowed at an instantaneous weight switch (a trim
+    point). A set's share of the acceleration is W_j(t) a(t); the peak is the Euclidean
+    norm over the axes. ``from_config`` reads the configured values.
     """
 
-    body: float = 2.0
-    arm: float = 0.082
-    #: ball acceleration (m/s^2) allowed at an instantaneous weight switch (a trim point)
-    switch: float = 0.005
+    body: float
+    arm: float
+    switch: float
+
+    @classmethod
+    def from_config(cls, config: dict | None = None) -> "AccelerationBounds":
+        c = planner_config() if config is None else config
+        return cls(float(c["acceleration_bound_body"]), float(c["acceleration_bound_arm"]),
+                   float(c["switch_acceleration_tolerance"]))
 
 
 @dataclass
@@ -193,32 +212,151 @@ def double_integral(a: np.ndarray, dt: float):
     return v, p
 
 
-class _MappedGamma:
-    """Gamma over N samples (no derivatives): one native CasADi call via buffers."""
-
-    def __init__(self, f: ca.Function, N: int, ns: int, nx: int):
-        self.fmap = f.map(N)
-        self._buf, self._eval = self.fmap.buffer()
-        self.inputs = [np.zeros((N, ns)) for _ in range(3)]
-        self.gamma = np.zeros((N, nx))
-        for i, a in enumerate(self.inputs):
-            self._buf.set_arg(i, memoryview(a))
-        self._buf.set_res(0, memoryview(self.gamma))
-
-    def __call__(self, qs, qsd, qsdd):
-        self.inputs[0][:] = qs
-        self.inputs[1][:] = qsd
-        self.inputs[2][:] = qsdd
-        self._eval()
-        return self.gamma.copy()
+# -- Levenberg-Marquardt -----------------------------------------------------------------
+INITIAL_DAMPING = 1e-3
+MAX_DAMPING = 1e12
+MIN_DAMPING = 1e-12
 
 
 @dataclass
+class LMResult:
+    """Outcome of ``levenberg_marquardt``: the gains ``theta``, the ``evaluation`` there,
+    the initial SSE, the accepted ``iterations``, the residual ``evaluations`` (native
+    calls), why it stopped and the SSE after each accepted step (``history``)."""
+
+    theta: np.ndarray
+    evaluation: Evaluation
+    sse_initial: float
+    iterations: int
+    evaluations: int
+    reason: str
+    history: list
+
+    @property
+    def sse(self) -> float:
+        return self.evaluation.sse
+
+
+def _damped_step(evaluation: Evaluation, damping: float, scale: np.ndarray):
+    """(step, predicted decrease) of the Marquardt-scaled damped Gauss-Newton model, or
+    (None, 0) when H + damping diag(scale) is not positive definite or not finite."""
+    H, g = evaluation.H, evaluation.g
+    # H + damping diag(scale) is symmetric positive definite: Cholesky solve
+    _, step, info = _posv(H + np.diag(damping * scale), -g)
+    if info != 0:
+        return None, 0.0
+    predicted = -float(2.0 * (g @ step) + step @ (H @ step))
+    return (step, predicted) if math.isfinite(predicted) else (None, 0.0)
+
+
+@dataclass
+class _StepSearch:
+    """Outcome of one damping search: ``status`` "converged" (the model's predicted
+    decrease is negligible, nothing evaluated), "accepted" (``trial`` lowers the cost) or
+    "stalled" (no damping up to MAX_DAMPING does)."""
+
+    status: str
+    step: np.ndarray | None
+    predicted: float
+    trial: Evaluation | None
+    damping: float
+    evaluations: int
+
+
+def _search_step(evaluate, theta, current: Evaluation, damping: float,
+                 function_tolerance: float) -> _StepSearch:
+    """Damped steps from ``theta`` with damping, 4 damping, ... until one lowers the cost.
+    Trials are evaluated without the Jacobian (a rejected trial then costs a fraction of
+    a Jacobian evaluation); the caller evaluates it where a step is accepted."""
+    scale = current.H.diagonal()
+    scale = np.maximum(scale, 1e-12 * (1.0 + scale.max()))
+    evaluations, first_try = 0, True
+    while damping <= MAX_DAMPING:
+        step, predicted = _damped_step(current, damping, scale)
+        if step is not None:
+            if first_try and predicted < function_tolerance * (1.0 + current.cost):
+                return _StepSearch("converged", step, predicted, None, damping, evaluations)
+            trial = evaluate(theta + step, False)
+            evaluations += 1
+            if trial.cost < current.cost:                     # False for nan
+                return _StepSearch("accepted", step, predicted, trial, damping, evaluations)
+        first_try = False
+        damping *= 4.0
+    return _StepSearch("stalled", None, 0.0, None, damping, evaluations)
+
+
+def levenberg_marquardt(evaluate: Callable[[np.ndarray, bool], Evaluation], theta: np.ndarray,
+                        tolerance: float, function_tolerance: float, max_iterations: int,
+                        jacobian_first: bool = True) -> LMResult:
+    """Minimise ``evaluate(theta, jacobian).cost`` from ``theta``.
+
+    Stops when the SSE reaches ``tolerance``, when the damped Gauss-Newton model
+    predicts (before any trial) or an accepted step achieves a decrease below
+    ``function_tolerance`` (1 + cost), when no damping up to 1e12 decreases the cost,
+    or after ``max_iterations`` accepted steps. ``evaluate(theta, False)`` may omit the
+    Jacobian (``H``, ``g`` None): trial steps are evaluated so, and the Jacobian only
+    where a step is accepted and the search goes on. ``jacobian_first`` False: the first
+    evaluation is residual-only too (worth it when the initial guess is expected to
+    meet the tolerance).
+    """
+    current = evaluate(theta, jacobian_first)
+    evaluations = 1
+    sse_initial = current.sse
+    history = [sse_initial]
+    if current.sse <= tolerance:
+        return LMResult(theta, current, sse_initial, 0, evaluations,
+                        "tolerance met by the initial guess", history)
+    if current.H is None:
+        current = evaluate(theta, True)
+        evaluations += 1
+    damping = INITIAL_DAMPING
+    iterations = 0
+    while True:
+        if iterations >= max_iterations:
+            reason = f"stopped after max_iterations = {max_iterations}"
+            break
+        search = _search_step(evaluate, theta, current, damping, function_tolerance)
+        evaluations += search.evaluations
+        if search.status == "converged":
+            reason = (f"LM converged after {iterations} iterations (predicted decrease "
+                      f"{max(search.predicted, 0.0):.2g} < {function_tolerance:g} (1 + objective))")
+            break
+        iterations += 1
+        if search.status == "stalled":
+            reason = "LM converged (no further decrease)"
+            break
+        decrease, previous = current.cost - search.trial.cost, current.cost
+        theta, current = theta + search.step, search.trial
+        damping = max(search.damping / 3.0, MIN_DAMPING)
+        history.append(current.sse)
+        if current.sse <= tolerance:
+            reason = f"tolerance met after {iterations} LM iterations"
+            break
+        if decrease < function_tolerance * (1.0 + previous):
+            reason = (f"LM converged after {iterations} iterations (objective decrease "
+                      f"{decrease:.2g} < {function_tolerance:g} (1 + objective))")
+            break
+        if decrease <= 1e-12 * previous or \
+                np.linalg.norm(search.step) < 1e-12 * (1 + np.linalg.norm(theta)):
+            reason = f"LM converged after {iterations} iterations"
+            break
+        if current.H is None:
+            current = evaluate(theta, True)
+            evaluations += 1
+    return LMResult(theta, current, sse_initial, iterations, evaluations, reason, history)
+
+
+# -- planner --------------------------------------------------------------------------
+@dataclass
 class _Layout:
+    """Where a grid of N samples is evaluated: node and evaluation-instant sample
+    indices, and the integration rows Lp at the evaluation instants (sample units)."""
+
     key: tuple
     nodes: np.ndarray       # sample indices of the integration nodes
     eval_index: np.ndarray  # sample indices of the evaluation instants
     eval_pos: np.ndarray    # their positions in ``nodes``
+    integration: np.ndarray  # (N_e, N_n): p(eval) = h^2 integration @ q_x''(nodes)
 
 
 @dataclass
@@ -235,39 +373,85 @@ class _Weights:
     bound_gain: float = math.inf
 
 
+@dataclass
+class _Problem:
+    """One request reduced to a residual in the free gains theta (K entries, then K2)."""
+
+    form: str
+    desired: object
+    N: int                  # samples
+    h: float                # s, sample period
+    duration: float         # s
+    layout: _Layout
+    weights: _Weights
+    constraint: tuple       # (q^c, q^c', q^c'', Gamma(q^c) and 2 derivatives) or Nones
+    K_init: np.ndarray
+    K2_init: np.ndarray
+    K2_0: np.ndarray
+    rows: np.ndarray        # (row, column) of the K entries in theta (K2 entries follow)
+    cols: np.ndarray
+    theta0: np.ndarray
+    pd: np.ndarray          # (N_e, n_x) desired ball position at the evaluation instants
+    eval_t: np.ndarray
+    residual: ShapeResidual
+    structure: tuple        # what the guess-met memory is keyed by
+
+    def gains(self, theta):
+        K = self.K_init.copy()
+        K2 = self.K2_init.copy() if self.form == "second_order" else np.zeros_like(self.K_init)
+        nk = self.rows.size
+        K[self.rows, self.cols] = theta[:nk]
+        if theta.size > nk:
+            K2[self.rows, self.cols] = theta[nk:]
+        return K, K2
+
+
 class ShapePlanner:
     """Shape trajectory planner for one model (build once, plan many times).
 
     ``sample_period`` (s) is the planning grid (the output's); ``sse_period`` (s) the
     spacing of the instants at which the position SSE is evaluated (a multiple of the
     sample period); ``tolerance`` (m^2) the SSE stopping criterion; ``bounds`` the 4.2.6
-    limits; ``shape_map`` ``"second_order"`` (default) or ``"thesis"`` (see the module
-    docstring); ``integration_intervals`` the minimum number of integration intervals.
-    ``native``: compile the residual Functions to C (default: when a compiler exists).
-    ``compile_layouts``: compile a whole residual Function for every new node layout
-    (duration) on first use (default); False: layouts not built by ``prepare`` use the
-    per-node compiled Function with a VM wrapper (slower per call, no compile latency).
+    limits; ``shape_map`` ``"second_order"`` or ``"thesis"`` (see the module
+    docstring); ``integration_intervals`` the minimum number of integration intervals;
+    ``max_iterations`` and ``function_tolerance`` the LM limits. Every argument left
+    None takes its value from config/shape_planner.yaml (``planner_config``).
+    ``native``: run Gamma at the nodes as C (default: when a compiler exists; the
+    library is compiled once per model into the disk cache, normally by
+    ``./ballbot setup``, and loaded here).
     """
 
-    def __init__(self, model, sample_period: float = 0.01, sse_period: float = 0.1,
-                 tolerance: float = 1e-3, max_iterations: int = 100,
+    def __init__(self, model, sample_period: float | None = None, sse_period: float | None = None,
+                 tolerance: float | None = None, max_iterations: int | None = None,
                  bounds: AccelerationBounds | None = None, native: bool | None = None,
-                 function_tolerance: float = 1e-6, shape_map: str = "second_order",
-                 integration_intervals: int = 100, compile_layouts: bool = True):
+                 function_tolerance: float | None = None, shape_map: str | None = None,
+                 integration_intervals: int | None = None):
+        config = planner_config()
+
+        def setting(value, key):
+            return config[key] if value is None else value
+
         self.model = model
-        self.sample_period = float(sample_period)
-        self.sse_period = float(sse_period)
-        self.tolerance = float(tolerance)
-        self.max_iterations = int(max_iterations)
-        self.function_tolerance = function_tolerance
-        self.shape_map = self._check_map(shape_map)
-        self.integration_intervals = max(1, int(integration_intervals))
+        self.sample_period = float(setting(sample_period, "default_sample_period"))
+        self.sse_period = float(setting(sse_period, "sse_period"))
+        self.tolerance = float(setting(tolerance, "sse_tolerance"))
+        self.max_iterations = int(setting(max_iterations, "max_iterations"))
+        self.function_tolerance = float(setting(function_tolerance, "function_tolerance"))
+        self.shape_map = self._check_map(setting(shape_map, "shape_map"))
+        self.integration_intervals = int(setting(integration_intervals, "integration_intervals"))
+        for name, value in (("sample_period", self.sample_period),
+                            ("sse_period", self.sse_period)):
+            if not (math.isfinite(value) and value > 0):
+                raise PlanningError(f"{name} must be positive and finite, got {value}")
+        if not self.tolerance >= 0:
+            raise PlanningError(f"tolerance must be >= 0, got {self.tolerance}")
+        if self.integration_intervals < 1:
+            raise PlanningError(f"integration_intervals must be >= 1, got {self.integration_intervals}")
         self.native = native
-        self.compile_layouts = bool(compile_layouts)
-        self.bounds = bounds or AccelerationBounds()
+        self.bounds = bounds or AccelerationBounds.from_config(config)
         self.ns, self.nx = len(model.shape_idx), len(model.position_idx)
-        self.shape_names = [model.q_names[int(i)] for i in model.shape_idx]
-        self.position_names = [model.q_names[int(i)] for i in model.position_idx]
+        self.shape_names = tuple(model.q_names[int(i)] for i in model.shape_idx)
+        self.position_names = tuple(model.q_names[int(i)] for i in model.position_idx)
         self.set_names = wlib.shape_set_names(model)
         self.set_positions = wlib.set_positions(model)
         self.set_is_body = [set(s.tolist()) <= set(model.unactuated_idx.tolist())
@@ -284,16 +468,14 @@ class ShapePlanner:
         self.E = D2 + self.P_x_inv @ self.P_s
         self._I_Pi = np.hstack([np.eye(self.nx), self.P_x_inv.T])
         self.K0.flags.writeable = False
-        self.shape_names = tuple(self.shape_names)
-        self.position_names = tuple(self.position_names)
-        self._gamma_f = None
-        self._maps: dict[int, _MappedGamma] = {}
+        #: Gamma and its Jacobian at the nodes (compiled once per model, loaded from disk)
+        self.gamma = gamma_nodes(model, native)
         self._layouts: dict[tuple, _Layout] = {}
-        self._residuals: dict[tuple, ResidualFunction] = {}
         self._bases: dict[tuple, dict] = {}
         self._weights: dict = {}
         self._quadratures: dict[int, Quadrature] = {}
-        self._param_cache: dict = {}
+        self._free_gain_cache: dict = {}
+        self._guess_met: dict[tuple, bool] = {}
 
     @staticmethod
     def _check_map(shape_map: str) -> str:
@@ -315,18 +497,9 @@ class ShapePlanner:
             raise PlanningError(f"model {model.name}: position map not invertible in q_x")
         return P_x, P_s
 
-    def _mapped(self, N: int) -> _MappedGamma:
-        m = self._maps.get(N)
-        if m is None:
-            if self._gamma_f is None:
-                # renamed: a C function called "gamma" clashes with the C library's gamma()
-                args = [ca.SX.sym(n, self.ns) for n in ("qs", "qsd", "qsdd")]
-                self._gamma_f = compiled(ca.Function(f"{self.model.name}_planner_gamma", args,
-                                                     [self.model.f_gamma(*args)]), self.native)
-            if len(self._maps) > 8:
-                self._maps.clear()
-            m = self._maps[N] = _MappedGamma(self._gamma_f, N, self.ns, self.nx)
-        return m
+    def _gamma(self, qs, qsd, qsdd) -> np.ndarray:
+        """q_x'' = Gamma at each row of (N, n_s) shape arrays, (N, n_x)."""
+        return self.gamma.value(np.hstack([qs, qsd, qsdd]))
 
     def _quadrature(self, N: int) -> Quadrature:
         q = self._quadratures.get(N)
@@ -349,58 +522,23 @@ class ShapePlanner:
                 target = max(1, (N - 1) // self.integration_intervals)
                 sub = max(d for d in range(1, stride + 1) if stride % d == 0 and d <= target)
                 nodes = np.union1d(np.arange(0, N, sub), idx)
-            lay = self._layouts[key] = _Layout(key, nodes, idx, np.searchsorted(nodes, idx))
+            eval_pos = np.searchsorted(nodes, idx)
+            integration = Quadrature(nodes).position_rows(eval_pos)
+            if len(self._layouts) > 64:
+                self._layouts.clear()
+            lay = self._layouts[key] = _Layout(key, nodes, idx, eval_pos, integration)
         return lay
 
     def _grid(self, duration: float):
         N = max(1, int(round(duration / self.sample_period))) + 1
         return N, duration / (N - 1)
 
-    def _params(self, rows, shape_map):
+    def _free_gains(self, rows, shape_map) -> FreeGains:
         key = (tuple(rows), shape_map)
-        params = self._param_cache.get(key)
-        if params is not None:
-            return params
-        params = [(0, r, c) for r in rows for c in range(self.nx)]
-        if shape_map == "second_order":
-            params += [(1, r, c) for r in rows for c in range(self.nx)]
-        params = self._param_cache[key] = tuple(params)
-        return params
-
-    def _residual(self, shape_map, params, lay: _Layout, whole: bool | None = None
-                  ) -> ResidualFunction:
-        key = (shape_map, params, lay.key)
-        R = self._residuals.get(key)
-        if whole is None:
-            whole = self.compile_layouts
-        if R is None or (whole and not R.whole):
-            if len(self._residuals) > 16:
-                self._residuals.pop(next(iter(self._residuals)))
-            R = self._residuals[key] = ResidualFunction(
-                self.model, self.P_x, self.P_s, shape_map, params, lay.nodes, lay.eval_pos,
-                self.native, whole=whole)
-        return R
-
-    def prepare(self, durations: Sequence[float], weights=None, shape_map: str | None = None,
-                arm_constraint: bool = False, node_functions: bool = False) -> None:
-        """Build (compile or load) the residual Functions for these trajectory durations
-        and this weight pattern ahead of time (the one-time set-up cost); with
-        ``node_functions`` also the per-node Functions that unprepared durations use
-        when ``compile_layouts`` is False."""
-        form = self._check_map(shape_map or self.shape_map)
-        info = self._weight_info(weights)
-        if node_functions:
-            for jac in (False, True):
-                node_function(self.model, form, self._params(info.rows, form), self.ns,
-                              self.nx, jac, self.native)
-        for T in durations:
-            N, h = self._grid(float(T))
-            stride = max(1, int(round(self.sse_period / h)))
-            dense = info.W is None or arm_constraint
-            lay = self._layout(N, stride, dense)
-            self._residual(form, self._params(info.rows, form), lay, whole=True)
-            if dense:
-                self._mapped(N)
+        gains = self._free_gain_cache.get(key)
+        if gains is None:
+            gains = self._free_gain_cache[key] = FreeGains.of(rows, self.nx, shape_map)
+        return gains
 
     # -- helpers ------------------------------------------------------------------
     def weight_schedule(self, weights=None) -> wlib.PhaseSchedule:
@@ -548,129 +686,201 @@ class ShapePlanner:
         ``initial``: (K, K2) (n_s, n_x) initial gains instead of (K_qx, K2_0) (e.g. a
         previous plan's; with ``optimize=False`` the plan for exactly these gains).
         Stops when SSE <= ``tolerance``, or when the Gauss-Newton model predicts, or an
-        LM step achieves, a decrease below ``function_tolerance`` (1 + objective)
-        (default 1e-6), or at ``max_iterations``.
+        LM step achieves, a decrease below ``function_tolerance`` (1 + objective),
+        or at ``max_iterations`` (defaults: the planner's).
         Raises PlanningError / AccelerationBoundError / WeightError for bad input.
         """
         start = time.perf_counter()
-        form = self.shape_map if shape_map is None else self._check_map(shape_map)
         tol = self.tolerance if tolerance is None else float(tolerance)
         ftol = float(self.function_tolerance if function_tolerance is None else function_tolerance)
         max_it = self.max_iterations if max_iterations is None else int(max_iterations)
+        problem = self._problem(desired, weights, arm_constraint, shape_map, objective,
+                                check_bounds, initial)
+        R = problem.residual
+        position = objective == "position"
+        if optimize and R.npar > 0:
+            # residual-only first when the initial guess may meet the tolerance (it did the
+            # last time for this problem structure); the accepted iterates do not depend on it
+            cheap_first = position and tol > 0 and self._guess_met.get(problem.structure, True)
+            result = levenberg_marquardt(R.evaluate, problem.theta0, tol, ftol, max_it,
+                                         jacobian_first=not cheap_first)
+        else:
+            first = R.evaluate(problem.theta0, False)
+            result = LMResult(problem.theta0, first, first.sse, 0, 1,
+                              "initial guess (not optimised)", [first.sse])
+        self._guess_met[problem.structure] = result.sse_initial <= tol
+        K, K2 = problem.gains(result.theta)
+
+        def materialize():
+            return self._grid_arrays(problem, K, K2)
+
+        return ShapePlan(
+            materialize, model=self.model.name, shape_names=self.shape_names,
+            position_names=self.position_names, shape_map=problem.form, K=K, K0=self.K0,
+            K2=K2, K2_0=problem.K2_0, sse=result.sse, sse_initial=result.sse_initial,
+            tolerance=tol, iterations=result.iterations, evaluations=result.evaluations,
+            solve_time=time.perf_counter() - start, eval_index=problem.layout.eval_index,
+            eval_t=problem.eval_t, eval_position=problem.pd - result.evaluation.residual,
+            node_index=problem.layout.nodes, sse_history=result.history, reason=result.reason)
+
+    def residual(self, desired, weights=None, arm_constraint: ArmConstraint | None = None,
+                 shape_map: str | None = None, objective: str = "position",
+                 check_bounds: bool = True, initial=None):
+        """(ShapeResidual, theta0): the residual ``plan`` minimises for this request, and
+        the initial gains (for analysis and tests; see ``residual.ShapeResidual``)."""
+        problem = self._problem(desired, weights, arm_constraint, shape_map, objective,
+                                check_bounds, initial)
+        return problem.residual, problem.theta0
+
+    def _problem(self, desired, weights, arm_constraint, shape_map, objective, check_bounds,
+                 initial) -> _Problem:
+        """Validate a request and reduce it to the residual of its free gains (numpy
+        only: the node layout, the desired motion at the nodes, the affine shape map)."""
+        form = self.shape_map if shape_map is None else self._check_map(shape_map)
         if objective not in ("position", "acceleration"):
             raise PlanningError(f"objective must be 'position' or 'acceleration', got {objective!r}")
-        nd = n_derivatives(form)
-        kmax = 4 if form == "thesis" else 6              # desired derivatives 0..kmax
-        ns, nx = self.ns, self.nx
-        Pi, Px, Ps = self.P_x_inv, self.P_x, self.P_s
-        sampled = isinstance(desired, Sampled)
-        if sampled:
-            t_fine = np.asarray(desired.t, dtype=float)
-            N = t_fine.size
+        N, h, duration, t_samples = self._sample_grid(desired, form)
+        constraint = arm_constraint if (arm_constraint is not None
+                                        and len(arm_constraint.names) > 0) else None
+        info = self._weight_info(weights, duration)
+        dense = info.W is None or constraint is not None
+        stride = max(1, int(round(self.sse_period / h)))
+        layout = self._layout(N, stride, dense)
+        nodes = layout.nodes
+        t_nodes = h * nodes
+        A, pd, pv0, eval_t = self._desired_at_nodes(desired, layout, N, h, form)
+        desired_qxdd = A[:, 0]
+        terms = (None, None, None, None)
+        if constraint is not None:
+            terms, A = self._subtract_arm_constraint(constraint, info.schedule, t_samples, N,
+                                                     duration, h, nodes, A)
+        if info.W is None:
+            Wn, Wdn, Wddn = info.schedule.evaluate(t_nodes)
+        else:
+            Wn = Wdn = Wddn = None
+        if check_bounds:
+            self._check_request_bounds(desired, t_nodes, A[:, 0], info, Wn, dense, N, duration)
+        free = self._free_gains(info.rows, form)
+        K_init, K2_init, K2_0 = self._initial_gains(form, info, Wn, initial)
+        rows, cols = free.rows, free.cols
+        theta0 = np.concatenate([K_init[rows, cols], K2_init[rows, cols]])[:free.size]
+        qc, qcd, qcdd, _ = terms
+        base, gain = affine_shape(
+            free, A, info.W if info.W is not None else Wn, Wdn, Wddn,
+            None if qc is None else (qc[nodes], qcd[nodes], qcdd[nodes]))
+        acceleration = None
+        if objective == "acceleration":   # thesis (4.34) on the nodes, trapezoidal weights
+            wq = np.zeros(nodes.size)
+            dsn = np.diff(t_nodes)
+            wq[:-1] += 0.5 * dsn
+            wq[1:] += 0.5 * dsn
+            acceleration = (desired_qxdd, np.sqrt(wq)[:, None])
+        R = ShapeResidual(self.gamma, self.P_x, self.P_s, base, gain, layout.integration, h,
+                          eval_t, layout.eval_pos, pd, pv0, acceleration)
+        return _Problem(form, desired, N, h, duration, layout, info, terms, K_init, K2_init,
+                        K2_0, rows, cols, theta0, pd, eval_t, R, (form, free, layout.key))
+
+    def _sample_grid(self, desired, form):
+        """(N, h, duration, sample times or None) of the planning grid of ``desired``."""
+        kmax = 4 if form == "thesis" else 6
+        if isinstance(desired, Sampled):
+            t_samples = np.asarray(desired.t, dtype=float)
+            N = t_samples.size
             if N < 2:
                 raise PlanningError("a sampled desired trajectory needs >= 2 samples")
-            h = float(t_fine[1] - t_fine[0])
-            duration = float(t_fine[-1] - t_fine[0])
             if len(desired.derivatives) < kmax + 1:
                 raise PlanningError(f"shape_map {form!r} needs derivatives 0..{kmax} of the "
                                     f"desired trajectory; the Sampled one has "
                                     f"{len(desired.derivatives)}")
-        else:
-            duration = float(desired.duration)
-            N, h = self._grid(duration)
-            t_fine = None
-        constraint = arm_constraint if (arm_constraint is not None
-                                        and len(arm_constraint.names) > 0) else None
-        info = self._weight_info(weights, duration)
-        schedule = info.schedule
-        dense = info.W is None or constraint is not None
-        stride = max(1, int(round(self.sse_period / h)))
-        lay = self._layout(N, stride, dense)
-        nodes = lay.nodes
-        t_nodes = h * nodes
-        # desired motion at the nodes: An (Nn, nd, nx) = a, a', a'' (q_x units) and, for
-        # the second-order map, the K2 input b, b', b'' = a'', a^(3), a^(4); positions at the
-        # evaluation instants pd (Ne, nx); p(0), p'(0) pv0 (2, nx)
+            return N, float(t_samples[1] - t_samples[0]), float(t_samples[-1] - t_samples[0]), \
+                t_samples
+        duration = float(desired.duration)
+        N, h = self._grid(duration)
+        return N, h, duration, None
+
+    def _desired_at_nodes(self, desired, layout: _Layout, N: int, h: float, form: str):
+        """The desired motion at the nodes: A (N_n, n_d, n_x) = a, a', a'' (q_x units) and,
+        for the second-order map, the K2 input b, b', b'' = a'', a^(3), a^(4); positions at
+        the evaluation instants pd (N_e, n_x); p(0), p'(0) pv0 (2, n_x); the instants (s)."""
+        nx, nd = self.nx, n_derivatives(form)
+        kmax = 4 if form == "thesis" else 6              # desired derivatives 0..kmax
         rows = [2, 3, 4] if form == "thesis" else [2, 3, 4, 4, 5, 6]
-        bkey = (lay.key, h, form)
-        ctx = self._bases.get(bkey)
+        nodes = layout.nodes
+        key = (layout.key, h, form)
+        ctx = self._bases.get(key)
         if ctx is None:
             if len(self._bases) > 16:
                 self._bases.clear()
-            ctx = self._bases[bkey] = {"eval_t": t_nodes[lay.eval_pos]}
+            ctx = self._bases[key] = {"eval_t": h * nodes[layout.eval_pos]}
         if isinstance(desired, Nonic) and desired.dim == nx:
             c = desired.coefficients
             if not math.isfinite(c.sum()):
                 raise PlanningError("desired trajectory is not finite")
-            Ball = ctx.get("Ball")
-            if Ball is None:        # one basis: [a rows (Nn nd); eval positions; p(0); p'(0)]
-                B = Nonic.basis(t_nodes, kmax)
+            basis = ctx.get("basis")
+            if basis is None:   # one basis: [a rows (N_n n_d); eval positions; p(0); p'(0)]
+                B = Nonic.basis(h * nodes, kmax)
                 Bn = np.ascontiguousarray(np.swapaxes(B[rows], 0, 1)).reshape(-1, 10)
-                Ball = ctx["Ball"] = np.vstack([Bn, B[0][lay.eval_pos], B[0][:1], B[1][:1]])
-            Y = Ball @ (c @ self._I_Pi)                     # [ball units | q_x units]
+                basis = ctx["basis"] = np.vstack([Bn, B[0][layout.eval_pos], B[0][:1], B[1][:1]])
+            Y = basis @ (c @ self._I_Pi)                     # [ball units | q_x units]
             nn = nodes.size * nd
-            An = Y[:nn, nx:].reshape(nodes.size, nd, nx)
-            pd = Y[nn:-2, :nx]
-            pv0 = Y[-2:, :nx]
+            return (Y[:nn, nx:].reshape(nodes.size, nd, nx), Y[nn:-2, :nx], Y[-2:, :nx],
+                    ctx["eval_t"])
+        if isinstance(desired, Sampled):
+            X = np.stack([np.asarray(desired.derivatives[k], dtype=float).reshape(N, -1)[nodes]
+                          for k in range(kmax + 1)])
         else:
-            if sampled:
-                X = np.stack([np.asarray(desired.derivatives[k], dtype=float).reshape(N, -1)[nodes]
-                              for k in range(kmax + 1)])
-            else:
-                X = derivatives(desired, t_nodes, kmax)
-            if X.shape[2] != nx:
-                raise PlanningError(f"desired trajectory has {X.shape[2]} axes, model "
-                                    f"{self.model.name} has {nx} position variables")
-            if not np.all(np.isfinite(X)):
-                raise PlanningError("desired trajectory is not finite")
-            An = np.swapaxes(X[rows] @ Pi.T, 0, 1)
-            pd = X[0][lay.eval_pos]
-            pv0 = np.stack([X[0][0], X[1][0]])
-        A0 = An[:, 0]
-        if objective == "acceleration":
-            desired_qxdd = An[:, 0].copy()
+            X = derivatives(desired, h * nodes, kmax)
+        if X.shape[2] != nx:
+            raise PlanningError(f"desired trajectory has {X.shape[2]} axes, model "
+                                f"{self.model.name} has {nx} position variables")
+        if not np.all(np.isfinite(X)):
+            raise PlanningError("desired trajectory is not finite")
+        A = np.swapaxes(X[rows] @ self.P_x_inv.T, 0, 1)
+        return A, X[0][layout.eval_pos], np.stack([X[0][0], X[1][0]]), ctx["eval_t"]
 
-        # arm constraints (4.2.4): q_x''^ac = Gamma(q^c) with q_su = 0 (dense layout)
-        qc = qcd = qcdd = None
-        a_ac = None
-        if constraint is not None:
-            if t_fine is None:
-                t_fine = np.linspace(0.0, duration, N)
-            qc, qcd, qcdd, constrained = self._constraint_samples(constraint, t_fine)
-            used = schedule.union()
-            if np.any(used[:, constrained] > 0) or np.any(used[constrained, :] > 0):
-                raise PlanningError("weights select a shape variable that arm_constraint "
-                                    "prescribes; give it weight 0")
-            a_ac = [self._mapped(N)(qc, qcd, qcdd)]
-            for _ in range(2):
-                a_ac.append(np.gradient(a_ac[-1], h, axis=0, edge_order=2))
-            a_ac = np.stack(a_ac)
-            An = An.copy()
-            An[:, :3] -= np.swapaxes(a_ac[:, nodes], 0, 1)   # the K2 input b stays the
-            A0 = An[:, 0]                                     # desired motion's a''
-        if info.W is None:
-            Wn, Wdn, Wddn = schedule.evaluate(t_nodes)
-        else:
-            Wn = Wdn = Wddn = None
-        if check_bounds:
-            if dense or info.W is None:
+    def _subtract_arm_constraint(self, constraint: ArmConstraint, schedule, t_samples, N: int,
+                                 duration: float, h: float, nodes, A):
+        """Arm constraints (4.2.4): the prescribed arms' own q_x''^ac = Gamma(q^c) (q_su = 0)
+        and its two derivatives leave the net a, a', a'' for the planned shape (the K2
+        input b stays the desired motion's a''). Returns ((q^c, q^c', q^c'', Gamma terms
+        (3, N, n_x)) on the sample grid, net A)."""
+        if t_samples is None:
+            t_samples = np.linspace(0.0, duration, N)
+        qc, qcd, qcdd, constrained = self._constraint_samples(constraint, t_samples)
+        used = schedule.union()
+        if np.any(used[:, constrained] > 0) or np.any(used[constrained, :] > 0):
+            raise PlanningError("weights select a shape variable that arm_constraint "
+                                "prescribes; give it weight 0")
+        a_ac = [self._gamma(qc, qcd, qcdd)]
+        for _ in range(2):
+            a_ac.append(np.gradient(a_ac[-1], h, axis=0, edge_order=2))
+        a_ac = np.stack(a_ac)
+        A = A.copy()
+        A[:, :3] -= np.swapaxes(a_ac[:, nodes], 0, 1)
+        return (qc, qcd, qcdd, a_ac), A
+
+    def _check_request_bounds(self, desired, t_nodes, A0, info: _Weights, Wn, dense: bool,
+                              N: int, duration: float) -> None:
+        """The acceleration bounds of 4.2.6 and the trim-point rule of an instantaneous
+        weight switch, on the net acceleration A0 (N_n, n_x) at the nodes."""
+        if dense or info.W is None:
+            self._check_bounds_fast(desired, t_nodes, A0, info, Wn, dense, N, duration)
+        else:   # |a(t)|^2 <= n_x max_i a_i^2: a sufficient test, else the exact one
+            peak = max(A0.max(), -A0.min())
+            if self.nx * peak * peak * info.bound_gain > 1.0:
                 self._check_bounds_fast(desired, t_nodes, A0, info, Wn, dense, N, duration)
-            else:   # |a(t)|^2 <= n_x max_i a_i^2: a sufficient test, else the exact one
-                peak = max(A0.max(), -A0.min())
-                if nx * peak * peak * info.bound_gain > 1.0:
-                    self._check_bounds_fast(desired, t_nodes, A0, info, Wn, dense, N, duration)
-            for ts in ([] if schedule.blend_time > 0 else schedule.switch_times):
-                k = int(np.argmin(np.abs(t_nodes - ts)))
-                acc = float(np.linalg.norm(A0[k] @ Px.T))
-                if acc > self.bounds.switch:
-                    raise wlib.WeightError(
-                        f"instantaneous weight switch at t = {ts:g} s where the desired ball "
-                        f"acceleration is {acc:.3g} m/s^2 (> {self.bounds.switch:g}): switch at a "
-                        "trim point (zero acceleration) or set a blend time")
+        for ts in ([] if info.schedule.blend_time > 0 else info.schedule.switch_times):
+            k = int(np.argmin(np.abs(t_nodes - ts)))
+            acc = float(np.linalg.norm(A0[k] @ self.P_x.T))
+            if acc > self.bounds.switch:
+                raise wlib.WeightError(
+                    f"instantaneous weight switch at t = {ts:g} s where the desired ball "
+                    f"acceleration is {acc:.3g} m/s^2 (> {self.bounds.switch:g}): switch at a "
+                    "trim point (zero acceleration) or set a blend time")
 
-        # free parameters: K (and K2) entries (r, c) of the rows of the shape sets W uses
-        params = self._params(info.rows, form)
-        npar = len(params)
+    def _initial_gains(self, form: str, info: _Weights, Wn, initial):
+        """(K, K2, K2_0): the initial gains (K_qx and K2_0, or ``initial``) and K2_0."""
+        ns, nx = self.ns, self.nx
         if form == "thesis":
             K2_0 = np.zeros_like(self.K0)
         elif info.W is not None:
@@ -679,180 +889,12 @@ class ShapePlanner:
                 K2_0 = info.K2_0 = self.second_order_gain(info.W)
         else:
             K2_0 = self.second_order_gain(None, Wn)
-        R = self._residual(form, params, lay)
-        K_init, K2_init = (self.K0, K2_0) if initial is None else (
-            np.asarray(initial[0], dtype=float).reshape(ns, nx),
-            np.asarray(initial[1], dtype=float).reshape(ns, nx) if initial[1] is not None
-            else np.zeros((ns, nx)))
-        if initial is None and R.theta0_for is info and info.W is not None:
-            theta = R.theta0
-        else:
-            theta = np.concatenate([K_init[R.rows, R.cols], K2_init[R.rows, R.cols]])[:npar] \
-                if npar else np.zeros(0)
-            if initial is None:
-                R.theta0, R.theta0_for = theta, info
-        D = R.D
-        D[:, :nd * nx] = An.reshape(-1, nd * nx)
-        sl = R.layout
-        static = (id(info), qc is None) if (info.W is not None and qc is None) else None
-        if static is None or R.static != static:
-            if info.W is None:
-                D[:, sl["W"]] = np.swapaxes(Wn, 1, 2).reshape(-1, ns * ns)
-                D[:, sl["Wd"]] = np.swapaxes(Wdn, 1, 2).reshape(-1, ns * ns)
-                D[:, sl["Wdd"]] = np.swapaxes(Wddn, 1, 2).reshape(-1, ns * ns)
-            else:
-                D[:, sl["W"]] = info.W.T.ravel()
-                D[:, sl["Wd"]] = 0.0
-                D[:, sl["Wdd"]] = 0.0
-            if qc is not None:
-                D[:, sl["qc"]] = qc[nodes]
-                D[:, sl["qcd"]] = qcd[nodes]
-                D[:, sl["qcdd"]] = qcdd[nodes]
-            else:
-                D[:, sl["qc"].start:sl["qcdd"].stop] = 0.0
-            R.static = static
-        R.h[0] = h
-        R.pd[:] = pd
-        R.pv0[:] = pv0
-        if objective == "acceleration":   # thesis (4.34) on the nodes, trapezoidal weights
-            wq = np.zeros(nodes.size)
-            dsn = np.diff(t_nodes)
-            wq[:-1] += 0.5 * dsn
-            wq[1:] += 0.5 * dsn
-            sw = np.sqrt(wq)[:, None]
-            PiPs = Pi @ Ps
-
-        position = objective == "position"
-
-        def evaluate(th, jacobian, lam=1e-3):
-            """(cost, SSE, H, g, outputs): H = J^T J, g = J^T r (copies) when jacobian;
-            outputs["step"] / ["predicted"]: the LM step for ``lam`` (position objective)."""
-            out = R(th, jacobian, lam)
-            if position:
-                sse = float(out["cost"][0])
-                if jacobian:
-                    return sse, sse, out["H"].copy(), out["g"].copy(), out
-                return sse, sse, None, None, out
-            sse = float(out["cost"][0])
-            r = (sw * (desired_qxdd - out["qsdd"] @ (Pi @ Ps).T - out["G"])).ravel()
-            if not jacobian:
-                return float(r @ r), sse, None, None, out
-            dG = np.swapaxes(out["dG"], 1, 2)                   # (Nn, nx, np)
-            dq = np.swapaxes(out["dqsdd"], 1, 2)                # (Nn, ns, np)
-            J = (-sw[:, :, None] * (np.einsum("ij,njp->nip", PiPs, dq) + dG)).reshape(-1, npar)
-            return float(r @ r), sse, J.T @ J, J.T @ r, out
-
-        need_jac = optimize and npar > 0
-        # residual-only first when the initial guess may meet the tolerance (it did the
-        # last time for this problem structure); the accepted iterates do not depend on it
-        cheap_first = not need_jac or (position and tol > 0 and R.guess_met)
-        cost, sse, H, g, out = evaluate(theta, not cheap_first)
-        rp = out["res"].copy()
-        sse0 = sse
-        R.guess_met = sse0 <= tol
-        history = [sse0]
-        iterations, evaluations = 0, 1
-        reason = "initial guess (not optimised)"
-        if need_jac:
-            reason = None
-            if sse <= tol:
-                reason = "tolerance met by the initial guess"
-            elif H is None:
-                cost, sse, H, g, out = evaluate(theta, True)
-                evaluations += 1
-            lam = 1e-3
-            lm = out if position else None     # the compiled LM step for lam (if any)
-            while reason is None:
-                if iterations >= max_it:
-                    reason = f"stopped after max_iterations = {max_it}"
-                    break
-                dH = None
-                first = True
-                accepted = False
-                while True:
-                    fused = lm
-                    if lm is not None:          # computed natively with this lam
-                        step, predicted, bad = lm["step"].copy(), float(lm["predicted"][0]), False
-                        lm = None
-                    else:
-                        if dH is None:
-                            dH = H.diagonal()
-                            dH = np.maximum(dH, 1e-12 * (1.0 + dH.max()))
-                        # H + lam diag(H) is symmetric positive definite: Cholesky solve
-                        _, step, bad = _posv(H + np.diag(lam * dH), -g)
-                        # decrease predicted by the (damped) Gauss-Newton model
-                        predicted = -float(2.0 * (g @ step) + step @ (H @ step)) if not bad else 0
-                    if not bad and math.isfinite(predicted):
-                        if first and predicted < ftol * (1.0 + cost):
-                            accepted = None           # converged: no evaluation needed
-                            break
-                        trial = theta + step
-                        lam_t = max(lam / 3.0, 1e-12)     # the damping after acceptance
-                        if fused is not None:   # the trial was evaluated in the same call
-                            cost_t = sse_t = float(fused["cost_t"][0])
-                            H_t = g_t = None
-                            out_t = {"res": fused["res_t"]}
-                        else:
-                            jac_t = not (position and cost - predicted <= tol)
-                            cost_t, sse_t, H_t, g_t, out_t = evaluate(trial, jac_t, lam_t)
-                            evaluations += 1
-                        if cost_t < cost:             # False for nan
-                            accepted = True
-                            break
-                    first = False
-                    fused = None
-                    lam *= 4.0
-                    if lam > 1e12:
-                        break
-                if accepted is None:
-                    reason = (f"LM converged after {iterations} iterations (predicted decrease "
-                              f"{max(predicted, 0.0):.2g} < {ftol:g} (1 + objective))")
-                    break
-                iterations += 1
-                if not accepted:
-                    reason = "LM converged (no further decrease)"
-                    break
-                decrease = cost - cost_t
-                prev_cost = cost
-                theta, cost, sse, H, g = trial, cost_t, sse_t, H_t, g_t
-                rp = out_t["res"].copy()
-                lam = max(lam / 3.0, 1e-12)
-                lm = out_t if (position and H is not None and lam == lam_t) else None
-                history.append(sse)
-                if sse <= tol:
-                    reason = f"tolerance met after {iterations} LM iterations"
-                    break
-                if decrease < ftol * (1.0 + prev_cost):
-                    reason = (f"LM converged after {iterations} iterations (objective decrease "
-                              f"{decrease:.2g} < {ftol:g} (1 + objective))")
-                    break
-                if decrease <= 1e-12 * prev_cost or \
-                        np.linalg.norm(step) < 1e-12 * (1 + np.linalg.norm(theta)):
-                    reason = f"LM converged after {iterations} iterations"
-                    break
-                if H is None:
-                    cost, sse, H, g, out = evaluate(theta, True, lam)
-                    lm = out if position else None
-                    evaluations += 1
-        K = K_init.copy()
-        K2 = K2_init.copy() if form == "second_order" else np.zeros_like(self.K0)
-        nk = R.rows.size
-        K[R.rows, R.cols] = theta[:nk]
-        if npar > nk:
-            K2[R.rows, R.cols] = theta[nk:]
-        eval_position = R.pd - rp.reshape(-1, nx)
-
-        def materialize():
-            return self._grid_arrays(desired, N, h, duration, form, K, K2, schedule, info,
-                                     (qc, qcd, qcdd, a_ac))
-
-        return ShapePlan(
-            materialize, model=self.model.name, shape_names=self.shape_names,
-            position_names=self.position_names, shape_map=form, K=K, K0=self.K0,
-            K2=K2, K2_0=K2_0, sse=sse, sse_initial=sse0, tolerance=tol, iterations=iterations,
-            evaluations=evaluations, solve_time=time.perf_counter() - start,
-            eval_index=lay.eval_index, eval_t=ctx["eval_t"], eval_position=eval_position,
-            node_index=nodes, sse_history=history, reason=reason)
+        if initial is None:
+            return self.K0, K2_0, K2_0
+        K = np.asarray(initial[0], dtype=float).reshape(ns, nx)
+        K2 = (np.asarray(initial[1], dtype=float).reshape(ns, nx) if initial[1] is not None
+              else np.zeros((ns, nx)))
+        return K, K2, K2_0
 
     def _check_bounds_fast(self, desired, t_nodes, A0, info: _Weights, Wn, dense, N, duration):
         """Bound check (4.2.6) at the nodes; a constant W whose node peak comes within 10 %
@@ -876,9 +918,12 @@ class ShapePlanner:
                 acc = np.asarray(desired.evaluate(t, 2), dtype=float).reshape(N, -1)
             self.check_bounds(t, acc, np.broadcast_to(info.W, (N,) + info.W.shape))
 
-    def _grid_arrays(self, desired, N, h, duration, form, K, K2, schedule, info, cons) -> dict:
+    def _grid_arrays(self, problem: _Problem, K, K2) -> dict:
         """The plan on the sample grid: one Gamma evaluation per sample, 4th-order
-        integration (consistent with the fast path's nodes to O(h_node^4))."""
+        integration (consistent with the residual's nodes to O(h_node^4))."""
+        desired, N, h, duration, form = (problem.desired, problem.N, problem.h,
+                                         problem.duration, problem.form)
+        info, schedule = problem.weights, problem.weights.schedule
         kmax = 4 if form == "thesis" else 6
         Pi, Px, Ps = self.P_x_inv, self.P_x, self.P_s
         if isinstance(desired, Sampled):
@@ -895,7 +940,7 @@ class ShapePlanner:
                 cache = self._bases[key] = {}
             X = derivatives(desired, t, kmax, cache)
         A = X[2:] @ Pi.T                    # a .. a'''' of the desired motion
-        qc, qcd, qcdd, a_ac = cons
+        qc, qcd, qcdd, a_ac = problem.constraint
         net = A[:3] - a_ac if a_ac is not None else A[:3]
         U = [net[0] @ K.T, net[1] @ K.T, net[2] @ K.T]
         if form == "second_order":
@@ -911,7 +956,7 @@ class ShapePlanner:
             qsdd = ev(Wdd, U[0]) + 2.0 * ev(Wd, U[1]) + ev(W, U[2])
         if qc is not None:
             qs, qsd, qsdd = qs + qc, qsd + qcd, qsdd + qcdd
-        G = self._mapped(N)(qs, qsd, qsdd)
+        G = self._gamma(qs, qsd, qsdd)
         vG, pG = self._quadrature(N).integrate(G, h)
         qx0 = Pi @ (X[0][0] - Ps @ qs[0])
         qxd0 = Pi @ (X[1][0] - Ps @ qsd[0])

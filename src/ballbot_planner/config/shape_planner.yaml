@@ -1,4 +1,6 @@
-# shape_planner defaults (thesis 4.2); --params-file form.
+# shape_planner parameters (thesis 4.2); --params-file form. The one source of the
+# planner's defaults: the shape_planner node declares these, and the library
+# (ShapePlanner, PlanningService) reads them through ballbot_planner.shape_planner.planner_config.
 shape_planner:
   ros__parameters:
     default_sample_period: 0.01     # s, planning grid when a request gives 0
@@ -13,6 +15,6 @@ shape_planner:
     switch_acceleration_tolerance: 0.005  # m/s^2, max desired acceleration at an instantaneous W switch
     weight_blend_time: 0.5          # s, smooth W blend across each phase switch (0: instantaneous)
     shape_map: "second_order"       # second_order: q_s = W (K a + K2 a''); thesis: q_s = W K a (4.33)
-    compile_new_layouts: false      # true: compile a residual Function per new duration (gcc latency)
+    integration_intervals: 100      # minimum integration intervals of the predicted motion (4th order)
     default_frame: "odom"           # frame of the published reference when the request gives none
     preload_models: ["ballbot_3d"]  # models whose planners are built at start-up

@@ -159,20 +159,54 @@ def test_fast_path_prediction_equals_a_fine_grid_simulation(name, duration, form
         assert plan.node_index.size > plan.eval_index.size   # refined integration nodes
 
 
-def test_compiled_jacobian_matches_finite_differences():
+def _wave(duration=10.0):
+    t = np.linspace(0.0, duration, 501)
+    wave = 0.6 * np.sin(2 * np.pi * 0.4 * t) * np.sin(np.pi * t / duration) ** 2
+    return ArmConstraint(["arm_left_1"], t, wave[:, None])
+
+
+def _jacobian_cases(p):
+    right = wl.from_sets(p.model, {"arm_right": 1.0})
+    left = wl.from_sets(p.model, {"arm_left": 1.0})
+    return {
+        "fifty_fifty": dict(desired=line(p), weights=fifty_fifty(p)),
+        "two_phases": dict(desired=Nonic(10.0, [0.0, 0.0], [0.0, 0.8]),
+                           weights=wl.PhaseSchedule([right, left], [5.0], blend_time=0.5)),
+        "arm_constraint": dict(desired=Nonic(10.0, [0.0, 0.0], [0.0, 0.0]),
+                               arm_constraint=_wave()),
+        "acceleration_objective": dict(desired=line(p), weights=fifty_fifty(p),
+                                       objective="acceleration", shape_map="thesis"),
+    }
+
+
+@pytest.mark.parametrize("case", ["fifty_fifty", "two_phases", "arm_constraint",
+                                  "acceleration_objective"])
+def test_residual_jacobian_matches_finite_differences(case):
+    """The chain rule (compiled d Gamma / d z times the numpy shape map) is the derivative
+    of the residual, for constant and per-phase weights and with an arm constraint."""
     p = planner("ballbot_3d_arms")
-    plan = p.plan(line(p), weights=fifty_fifty(p))
-    (R,) = [R for key, R in p._residuals.items() if key[0] == "second_order"
-            and R.npar == 24 and R.Nn == plan.node_index.size]
-    theta = np.concatenate([plan.K[R.rows, R.cols], plan.K2[R.rows, R.cols]])
-    J = R(theta, True)["dpos"].copy()                      # (Ne, np, nx) = d position
-    base = R(theta, False)["res"].copy()
-    for i in (0, 5, 12, 23):
+    R, theta0 = p.residual(**_jacobian_cases(p)[case])
+    plan_like = R.evaluate(theta0, True)
+    theta = theta0 * 1.05          # off the initial guess: a generic point
+    ev = R.evaluate(theta, True)
+    acceleration = R.acceleration is not None
+
+    def residual(th):
+        e = R.evaluate(th, False)
+        if not acceleration:
+            return e.residual.ravel()
+        return R._acceleration_residual(R.shape(th), R.gamma.value(R.shape(th)))
+
+    base = residual(theta)
+    assert np.allclose(ev.jacobian.T @ base, ev.g) and np.allclose(ev.H, ev.jacobian.T @ ev.jacobian)
+    assert plan_like.sse == pytest.approx(R.evaluate(theta0, False).sse, rel=1e-12)
+    for i in np.linspace(0, theta.size - 1, 5).astype(int):
         eps = 1e-6 * max(1e-3, abs(theta[i]))
         th = theta.copy()
         th[i] += eps
-        fd = -(R(th, False)["res"] - base) / eps
-        assert np.allclose(fd, J[:, i, :], rtol=1e-4, atol=1e-6 * np.max(np.abs(J[:, i, :])))
+        fd = (residual(th) - base) / eps
+        col = ev.jacobian[:, i]
+        assert np.allclose(fd, col, rtol=1e-4, atol=1e-5 * np.max(np.abs(col)))
 
 
 def test_lm_finds_the_optimal_gain_planar():

@@ -27,6 +27,7 @@ from ballbot_msgs.srv import PlanShapeTrajectory
 
 from ..planning_service import PlanningService, ServiceConfig
 from ..shape_planner import SHAPE_MAPS
+from ..trajectories import straight_line
 
 PACKAGE = "ballbot_planner"
 ARM_NAMES = ["arm_left_1", "arm_left_2", "arm_right_1", "arm_right_2"]
@@ -46,10 +47,10 @@ DESCRIPTIONS = {
     "weight_blend_time": "s, duration of the smooth blend between per-phase weight matrices (0: switch)",
     "shape_map": "second_order: q_s = W (K a + K2 a'') (default, SSE <= 1e-3 m^2 on all models); "
                  "thesis: q_s = W K a (4.33)",
-    "compile_new_layouts": "compile a residual Function for each new duration (gcc latency) "
-                           "instead of using the per-node compiled one",
+    "integration_intervals": "minimum number of intervals of the 4th-order integration of the "
+                             "predicted motion",
     "default_frame": "frame of the published reference trajectory when the request has none",
-    "preload_models": "ballbot_dynamics models whose planners are built at start-up",
+    "preload_models": "ballbot_dynamics models whose planners are built (and run once) at start-up",
 }
 
 
@@ -66,7 +67,7 @@ VALIDATORS = {
     "sse_period": _positive, "sse_tolerance": _non_negative, "function_tolerance": _non_negative,
     "max_iterations": _non_negative, "acceleration_bound_body": _positive,
     "acceleration_bound_arm": _positive, "switch_acceleration_tolerance": _non_negative,
-    "weight_blend_time": _non_negative,
+    "weight_blend_time": _non_negative, "integration_intervals": _positive,
     "shape_map": lambda v: v in SHAPE_MAPS or f"must be one of {list(SHAPE_MAPS)}",
     "preload_models": lambda v: all(m in MODEL_NAMES for m in v) or f"models must be in {list(MODEL_NAMES)}",
 }
@@ -125,13 +126,10 @@ class ShapePlannerNode(Node):
         count_publications(self)  # before any publisher: counts every publish()
         values = declare_from_config(self, PACKAGE, DESCRIPTIONS, VALIDATORS)
         self.default_frame = values["default_frame"]
-        config = ServiceConfig(**{k: values[k] for k in ServiceConfig.__dataclass_fields__})
+        config = ServiceConfig.from_values(values)
         self.service = PlanningService(config)
         for name in values["preload_models"]:
-            self.service.planner(name, config.default_sample_period).prepare([10.0])
-            # the per-node Function other durations use (compiled once, cached on disk)
-            self.service.planner(name, config.default_sample_period).prepare(
-                [], node_functions=True)
+            self._preload(name, config.default_sample_period)
         self._lock = threading.Lock()
         self._last = ("no request yet", DiagnosticStatus.OK)
         self.requests = 0
@@ -140,6 +138,12 @@ class ShapePlannerNode(Node):
         self.srv = self.create_service(PlanShapeTrajectory, "shape_planner/plan", self.on_plan)
         self.create_timer(1.0, self.publish_diagnostics)
         self.get_logger().info(f"shape_planner ready (preloaded {values['preload_models']})")
+
+    def _preload(self, model: str, sample_period: float) -> None:
+        """Build the model's planner (loads its compiled Gamma from the disk cache) and run
+        one plan, so the first request pays no first-use costs."""
+        planner = self.service.planner(model, sample_period)
+        planner.plan(straight_line(1.0, 10.0, direction=(1.0,) if planner.nx == 1 else (1.0, 0.0)))
 
     def on_plan(self, request, response):
         with self._lock:
