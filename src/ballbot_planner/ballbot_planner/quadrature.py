@@ -27,6 +27,51 @@ import numpy as np
 __all__ = ["Quadrature"]
 
 
+def _lagrange_weights(u: np.ndarray):
+    """(wv, wp) for stencils u (k, w) in units of the segment length (the segment is
+    [0, 1]): wv_i = int_0^1 l_i, wp_i = int_0^1 (1 - y) l_i for the Lagrange basis l_i
+    of the stencil points, in closed form (numerator polynomial expanded in powers)."""
+    k, w = u.shape
+    mu_v = 1.0 / np.arange(1, w + 1)                          # int_0^1 y^m
+    mu_p = 1.0 / (np.arange(1, w + 1) * np.arange(2, w + 2))  # int_0^1 (1 - y) y^m
+    wv, wp = np.empty((k, w)), np.empty((k, w))
+    for i in range(w):
+        coeffs = np.zeros((k, w))
+        coeffs[:, 0] = 1.0
+        denominator = np.ones(k)
+        for m in range(w):
+            if m == i:
+                continue
+            coeffs[:, 1:] = coeffs[:, :-1] - u[:, m:m + 1] * coeffs[:, 1:]
+            coeffs[:, 0] *= -u[:, m]
+            denominator *= u[:, i] - u[:, m]
+        wv[:, i] = coeffs @ mu_v / denominator
+        wp[:, i] = coeffs @ mu_p / denominator
+    return wv, wp
+
+
+#: the stencils of uniformly spaced nodes (first segment, interior, last segment), in
+#: segment lengths, and their weights: most segments of a planner layout are one of these
+_UNIFORM = np.array([[0.0, 1.0, 2.0, 3.0], [-1.0, 0.0, 1.0, 2.0], [-2.0, -1.0, 0.0, 1.0]])
+_UNIFORM_WEIGHTS = _lagrange_weights(_UNIFORM)
+
+
+_STENCILS: dict = {}
+
+
+def _stencil_weights(u: np.ndarray):
+    """``_lagrange_weights`` of a few stencils, remembered by stencil (a planner's layouts
+    repeat the same few non-uniform ones: the last, shorter segment of a duration)."""
+    keys = [tuple(np.round(row, 12)) for row in u]
+    missing = [k for k in dict.fromkeys(keys) if k not in _STENCILS]
+    if missing:
+        if len(_STENCILS) > 4096:
+            _STENCILS.clear()
+        wv, wp = _lagrange_weights(np.array(missing))
+        _STENCILS.update({k: (v, p) for k, v, p in zip(missing, wv, wp)})
+    return (np.array([_STENCILS[k][0] for k in keys]), np.array([_STENCILS[k][1] for k in keys]))
+
+
 class Quadrature:
     def __init__(self, nodes):
         s = np.asarray(nodes, dtype=float).ravel()
@@ -38,19 +83,22 @@ class Quadrature:
         self.width = w
         segs = n - 1
         start = np.clip(np.arange(segs) - 1, 0, n - w)
-        # local coordinate x = s - s_k; l_i(x) = sum_m C[i, m] x^m with C = V^-1, V[j, m] = x_j^m
-        x = s[start[:, None] + np.arange(w)[None, :]] - s[:-1, None]      # (segs, w)
-        m = np.arange(w)
-        V = x[:, :, None] ** m[None, None, :]                             # (segs, w, w)
-        dlt = np.diff(s)[:, None]
-        mu_v = dlt ** (m + 1) / (m + 1)                                   # int_0^D x^m
-        mu_p = dlt ** (m + 2) / ((m + 1) * (m + 2))                       # int_0^D (D - x) x^m
-        VT = np.swapaxes(V, 1, 2)
-        wv = np.linalg.solve(VT, mu_v[:, :, None])[:, :, 0]
-        wp = np.linalg.solve(VT, mu_p[:, :, None])[:, :, 0]
-        self.start, self.wv, self.wp = start, wv, wp
-        self.ds = np.diff(s)
         self._gather = start[:, None] + np.arange(w)[None, :]      # (segs, w)
+        self.ds = np.diff(s)
+        # the stencil in segment lengths; weights scale with D (wv) and D^2 (wp)
+        u = (s[self._gather] - s[:-1, None]) / self.ds[:, None]   # (segs, w)
+        uv, up = np.empty((segs, w)), np.empty((segs, w))
+        general = np.ones(segs, dtype=bool)
+        if w == 4:
+            for g, gv, gp in zip(_UNIFORM, *_UNIFORM_WEIGHTS):
+                match = np.abs(u - g).max(axis=1) < 1e-9
+                uv[match], up[match] = gv, gp
+                general &= ~match
+        if general.any():
+            uv[general], up[general] = _stencil_weights(u[general])
+        self.start = start
+        self.wv = uv * self.ds[:, None]
+        self.wp = up * (self.ds * self.ds)[:, None]
 
     def integrate(self, a: np.ndarray, h: float = 1.0):
         """(v, p) with v(0) = p(0) = 0 at the nodes for accelerations a (N, ...)."""
@@ -77,25 +125,34 @@ class Quadrature:
         return Lv, Lp
 
     def position_rows(self, rows) -> np.ndarray:
-        """Rows ``rows`` (increasing node positions) of Lp, (len(rows), N): p = h^2 Lp a.
+        """Rows ``rows`` (node positions) of Lp, (len(rows), N): p = h^2 Lp a.
 
-        p at node K is sum over segments k < K of (s_K - s_{k+1}) wv_k . a + wp_k . a
-        (the velocity increment of segment k carried to s_K, plus its own position
-        increment): each segment is scattered into the block of the first row it
-        precedes, and a cumulative sum over the rows completes the sums."""
+        p at node K is the sum over segments k < K of (s_K - s_{k+1}) wv_k . a + wp_k . a
+        (segment k's velocity increment carried to s_K, plus its position increment).
+        A column j below the first stencil column of segment K receives every segment
+        that touches it, so its entry is s_K FV_j - FM_j with the column sums FV (of wv)
+        and FM (of s_{k+1} wv - wp); the few columns from there on get the segments
+        k < K that touch them added one by one. O(len(rows) N), no N x N matrix."""
         rows = np.asarray(rows, dtype=int).ravel()
         n = self.nodes.size
-        if rows.size and (np.any(np.diff(rows) < 0) or rows[0] < 0 or rows[-1] >= n):
-            raise ValueError("position_rows: rows must be increasing node positions")
-        segments = np.arange(n - 1)
-        block = np.searchsorted(rows, segments, side="right")      # first row after segment k
-        flat = (block[:, None] * n + self._gather).ravel()
-        size = (rows.size + 1) * n
-
-        def scatter(weights):
-            return np.bincount(flat, weights.ravel(), size).reshape(rows.size + 1, n)[:-1]
-
+        if rows.size and (rows.min() < 0 or rows.max() >= n):
+            raise ValueError(f"position_rows: rows must lie in [0, {n - 1}]")
         s_next = self.nodes[1:, None]
-        velocity = np.cumsum(scatter(self.wv), axis=0)
-        moment = np.cumsum(scatter(self.wv * s_next - self.wp), axis=0)
-        return self.nodes[rows, None] * velocity - moment
+        moment = s_next * self.wv - self.wp                     # (segs, w)
+        cols = self._gather.ravel()
+        FV = np.bincount(cols, self.wv.ravel(), n)
+        FM = np.bincount(cols, moment.ravel(), n)
+        s_K = self.nodes[rows]
+        first = np.append(self.start, n)[rows]                  # first column of segment K
+        out = s_K[:, None] * FV - FM
+        out[np.arange(n) >= first[:, None]] = 0.0
+        # segments k < K reach at most 5 segments back into columns >= first[K]
+        k = rows[:, None, None] - np.arange(1, 7)[None, :, None]          # (N_r, 6, 1)
+        valid = k >= 0
+        k = np.maximum(k, 0)
+        i = np.arange(self.width)[None, None, :]
+        j = self._gather[k, i]                                            # (N_r, 6, w)
+        inside = valid & (j >= first[:, None, None])
+        values = np.where(inside, s_K[:, None, None] * self.wv[k, i] - moment[k, i], 0.0)
+        np.add.at(out, (np.arange(rows.size)[:, None, None], j), values)
+        return out

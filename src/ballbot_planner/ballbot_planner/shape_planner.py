@@ -476,6 +476,7 @@ class ShapePlanner:
         self._quadratures: dict[int, Quadrature] = {}
         self._free_gain_cache: dict = {}
         self._guess_met: dict[tuple, bool] = {}
+        self._weight_info(None)     # the default (body-only) weights, validated once
 
     @staticmethod
     def _check_map(shape_map: str) -> str:
@@ -518,10 +519,12 @@ class ShapePlanner:
                 idx = np.append(idx, N - 1)
             if dense:
                 nodes = np.arange(N)
-            else:
+            else:   # every sub-th sample (sub divides stride, so idx is among them) and the last
                 target = max(1, (N - 1) // self.integration_intervals)
                 sub = max(d for d in range(1, stride + 1) if stride % d == 0 and d <= target)
-                nodes = np.union1d(np.arange(0, N, sub), idx)
+                nodes = np.arange(0, N, sub)
+                if nodes[-1] != N - 1:
+                    nodes = np.append(nodes, N - 1)
             eval_pos = np.searchsorted(nodes, idx)
             integration = Quadrature(nodes).position_rows(eval_pos)
             if len(self._layouts) > 64:

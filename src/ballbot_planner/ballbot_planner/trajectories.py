@@ -82,6 +82,12 @@ def _nonic_coefficients(T: float, start: np.ndarray, end: np.ndarray) -> np.ndar
     return np.linalg.solve(A, np.vstack([start, end]))
 
 
+#: d^k/dt^k t^i = _FALLING[k, i] t^_SHIFT[k, i] (i!/(i-k)! t^(i-k), zero for i < k)
+_FALLING = np.array([[math.factorial(i) / math.factorial(i - k) if i >= k else 0.0
+                      for i in range(10)] for k in range(10)])
+_SHIFT = np.array([[max(i - k, 0) for i in range(10)] for k in range(10)])
+
+
 class Nonic:
     """Degree-9 polynomial from boundary state (p0, v0, a0, j0, s0) to (pT, vT, aT, jT, sT).
 
@@ -109,11 +115,11 @@ class Nonic:
     def basis(t, kmax: int) -> np.ndarray:
         """(kmax + 1, len(t), 10): d^k/dt^k [1, t, ..., t^9] (the Vandermonde rows)."""
         t = np.atleast_1d(np.asarray(t, dtype=float))
-        out = np.zeros((kmax + 1, t.size, 10))
-        for k in range(kmax + 1):
-            for i in range(k, 10):
-                out[k, :, i] = (math.factorial(i) / math.factorial(i - k)) * t ** (i - k)
-        return out
+        k = np.arange(kmax + 1)
+        if kmax >= 10:   # derivatives beyond the 9th vanish
+            return np.concatenate([Nonic.basis(t, 9), np.zeros((kmax - 9, t.size, 10))])
+        powers = t[:, None] ** np.arange(10)                              # (N, 10)
+        return _FALLING[k][:, None, :] * powers[:, _SHIFT[k]].transpose(1, 0, 2)
 
     def evaluate(self, t, derivative: int = 0) -> np.ndarray:
         """d^k p / dt^k at times t (s), (len(t), dim)."""
