@@ -39,7 +39,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from ballbot_dynamics import load_model
+from ballbot_dynamics import MODEL_NAMES, load_model
 from ballbot_dynamics.compiled import compiled_nodes
 
 __all__ = ["GammaNodes", "gamma_nodes", "build_cache", "FreeGains", "affine_shape",
@@ -98,9 +98,10 @@ def gamma_nodes(model, native: bool | None = None) -> GammaNodes:
     return g
 
 
-def build_cache(names) -> list:
+def build_cache(names=MODEL_NAMES) -> list:
     """Compile (or find) the node libraries of these models in the disk cache; returns
-    their paths. ``./ballbot setup`` runs it for every model."""
+    their paths (empty without a C compiler). ``./ballbot setup`` runs it for every
+    model (``python -m ballbot_planner.residual``)."""
     paths = []
     for name in names:
         paths += gamma_nodes(load_model(name)).libraries
@@ -244,3 +245,24 @@ class ShapeResidual:
         desired_qxdd, root_weights, PiPs = self.acceleration
         qsdd = z[:, 2 * self.ns:]
         return (root_weights * (desired_qxdd - qsdd @ PiPs.T - G)).ravel()
+
+
+def main(argv=None) -> int:
+    """Build the planner's compiled cache for the named models (default: all); prints
+    each library's path on its own line."""
+    import argparse
+    parser = argparse.ArgumentParser(prog="python -m ballbot_planner.residual",
+                                     description=main.__doc__)
+    parser.add_argument("models", nargs="*", metavar="MODEL",
+                        help=f"any of {', '.join(MODEL_NAMES)} (default: all)")
+    models = parser.parse_args(argv).models or list(MODEL_NAMES)
+    unknown = sorted(set(models) - set(MODEL_NAMES))
+    if unknown:
+        parser.error(f"unknown models {unknown}; known: {list(MODEL_NAMES)}")
+    for path in build_cache(models):
+        print(path)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
