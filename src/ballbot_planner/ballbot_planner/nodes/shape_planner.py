@@ -108,15 +108,11 @@ def reference_message(plan, frame_id: str, stamp=None) -> ReferenceTrajectory:
         ba[:, j], br[:, j], bac[:, j] = plan.qs[:, k], plan.qsd[:, k], plan.qsdd[:, k]
     for k, j in arms:
         aa[:, j], ar[:, j] = plan.qs[:, k], plan.qsd[:, k]
-    points = []
-    for i in range(N):
-        p = ReferencePoint()
-        p.time_from_start = _duration(float(plan.t[i]))
-        p.position, p.velocity, p.acceleration = pos[i], vel[i], acc[i]
-        p.body_angles, p.body_rates, p.body_accels = ba[i], br[i], bac[i]
-        p.arm_angles, p.arm_rates = aa[i], ar[i]
-        points.append(p)
-    msg.points = points
+    # one constructor call per point (cheaper than filling a default point field by field)
+    msg.points = [ReferencePoint(time_from_start=_duration(t), position=pos[i], velocity=vel[i],
+                                 acceleration=acc[i], body_angles=ba[i], body_rates=br[i],
+                                 body_accels=bac[i], arm_angles=aa[i], arm_rates=ar[i])
+                  for i, t in enumerate(plan.t.tolist())]
     return msg
 
 
