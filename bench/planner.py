@@ -49,6 +49,7 @@ T/2), 2 m along -y in 16 s + k 13.7 ms (every sample an integration node).
 """
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import statistics
@@ -289,8 +290,10 @@ def _request(model, duration):
     return req
 
 
-def bench_service(names: list[str], runs: int) -> list[dict]:
-    """The shape_planner node in its own process; calls for new durations, client to reply."""
+@contextlib.contextmanager
+def planner_service(models: list[str]):
+    """A shape_planner node in its own process (``models`` preloaded) and a client:
+    yields ``call(request) -> (response, seconds from the call to the reply)``."""
     _reserve_domain()
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
@@ -302,10 +305,9 @@ def bench_service(names: list[str], runs: int) -> list[dict]:
     context = rclpy.Context()
     rclpy.init(context=context)
     group = ProcessGroup(echo=None)
-    records = []
     try:
         group.start("shape_planner", node_argv(NodeSpec("ballbot_planner", "shape_planner",
-                                                        {"preload_models": list(names)})))
+                                                        {"preload_models": list(models)})))
         node = rclpy.create_node("planner_bench_client", context=context)
         executor = SingleThreadedExecutor(context=context)
         executor.add_node(node)
@@ -315,41 +317,45 @@ def bench_service(names: list[str], runs: int) -> list[dict]:
             group.check_alive()
             if time.monotonic() > deadline:
                 raise TimeoutError("shape_planner/plan did not come up in 300 s")
-        # the service is up once every preloaded planner is built: one plan per model warms
-        # the client side too; then new durations only
+
+        def call(request, timeout: float = 120.0):
+            t = time.perf_counter()
+            future = client.call_async(request)
+            while not future.done():
+                executor.spin_once(timeout_sec=0.01)
+                if time.perf_counter() - t > timeout:
+                    group.check_alive()
+                    raise TimeoutError("no reply from shape_planner/plan")
+            return future.result(), time.perf_counter() - t
+
+        yield call
+    finally:
+        group.stop()
+        context.try_shutdown()
+
+
+def bench_service(names: list[str], runs: int) -> list[dict]:
+    """shape_planner/plan calls for new durations, client to reply (see ``planner_service``)."""
+    records = []
+    with planner_service(names) as call:
         for name in names:
             model = load_model(name)
-            _call(executor, client, _request(model, DURATION), group)
+            call(_request(model, DURATION))        # the client's first call (its own set-up)
             latency, solve = [], []
             for T in _new_durations(DURATION, runs, first=200):
-                t = time.perf_counter()
-                res = _call(executor, client, _request(model, T), group)
-                latency.append(time.perf_counter() - t)
+                res, seconds = call(_request(model, T))
                 if not res.success:
                     raise RuntimeError(f"{name}: plan refused: {res.message}")
+                latency.append(seconds)
                 solve.append(res.solve_time)
             records.append(
                 {"metric": f"{name}.shape_planner.service_s", "value": statistics.median(latency),
                  "unit": "s", "target": None, "better": "lower",
                  "note": (f"shape_planner/plan through ROS, new duration each, client call to "
                           f"reply, median of {runs}; planner solve_time median "
-                          f"{statistics.median(solve) * 1e3:.3g} ms; reply carries "
+                          f"{statistics.median(solve) * 1e3:.3g} ms; the reply carries "
                           f"{len(res.reference.points)} reference points")})
-    finally:
-        group.stop()
-        context.try_shutdown()
     return records
-
-
-def _call(executor, client, request, group, timeout: float = 120.0):
-    future = client.call_async(request)
-    deadline = time.monotonic() + timeout
-    while not future.done():
-        executor.spin_once(timeout_sec=0.01)
-        if time.monotonic() > deadline:
-            group.check_alive()
-            raise TimeoutError("no reply from shape_planner/plan")
-    return future.result()
 
 
 def run(quick: bool = False) -> list[dict]:

@@ -1,6 +1,6 @@
 """Issue 6: the graceful-motion figure of 1.4 and the experiments of 4.3, in simulation.
 
-    ./ballbot exec -- python bench/planner_experiments.py [--only NAME [NAME ...]]
+    ./ballbot exec -- python bench/planner_experiments.py [--only NAME [NAME ...]] [--plan-only]
 
 NAME: graceful, pure_body, arm_forward, arm_lateral, fifty_fifty, waving, carrying
 (default: all). Writes out/planner_experiments/<name>.png and merges every measured
@@ -188,6 +188,34 @@ def _plot_graceful(runs, out, t_start, duration):
 ARMS = ("arm_left_1", "arm_left_2", "arm_right_1", "arm_right_2")
 
 
+def plan_request(model, times, waypoints, kind="nonic", weights=(), switch_times=(),
+                 phase_weights=(), constraint=None, publish=True):
+    """The experiment's shape_planner/plan request (frame odom, 10 ms grid, optimised)."""
+    from ballbot_msgs.srv import PlanShapeTrajectory
+    req = PlanShapeTrajectory.Request()
+    req.model = model
+    req.trajectory_type = kind
+    req.waypoint_times = [float(v) for v in times]
+    req.waypoints = [float(v) for v in np.asarray(waypoints, float).ravel()]
+    req.sample_period = 0.01
+    req.weights = [float(v) for v in weights]
+    req.weight_switch_times = [float(v) for v in switch_times]
+    req.phase_weights = [float(v) for v in np.asarray(phase_weights, float).ravel()]
+    if constraint is not None:
+        names, t, q, qd, qdd = constraint
+        c = req.arm_constraint
+        c.model = model
+        c.shape_names = list(names)
+        c.time = [float(v) for v in t]
+        c.values = [float(v) for v in q.ravel()]
+        c.rates = [float(v) for v in qd.ravel()]
+        c.accels = [float(v) for v in qdd.ravel()]
+    req.optimize = True
+    req.publish = publish
+    req.frame_id = "odom"
+    return req
+
+
 class Experiment:
     """One graph run: GraphRun + shape_planner, plan on request, record, measure."""
 
@@ -197,7 +225,7 @@ class Experiment:
         self.name, self.model, self.settle = name, model, settle
         arms = model == "ballbot_3d_arms"
         # lockstep_timeout: hw_sim must never go on without the tick's commands, or a
-        # long plan (the arms model takes 15-90 s on 2 shared cores) starves the
+        # slow reply (a loaded machine, the reference message of a long plan) starves the
         # controllers, the watchdog fires and the robot falls (seen with the default 0.5 s)
         self.g = GraphRun(rate=RATE, lockstep=True, model=model, legs_down=False, arms=arms,
                           log_dir=OUT / "logs" / name, hw_params={"lockstep_timeout": 60.0},
@@ -206,7 +234,6 @@ class Experiment:
         from ballbot_msgs.msg import BodyAngleCommand, ReferenceTrajectory
         from ballbot_msgs.srv import PlanShapeTrajectory
         from rclpy.qos import QoSProfile, ReliabilityPolicy
-        self.Plan = PlanShapeTrajectory
         n = self.g.node
         self.ref_msgs = []          # (sim t on receipt, msg)
         self.cmds = []              # (t, roll, pitch)
@@ -235,27 +262,8 @@ class Experiment:
 
     def plan(self, times, waypoints, kind="nonic", weights=(), switch_times=(), phase_weights=(),
              constraint=None):
-        req = self.Plan.Request()
-        req.model = self.model
-        req.trajectory_type = kind
-        req.waypoint_times = [float(v) for v in times]
-        req.waypoints = [float(v) for v in np.asarray(waypoints, float).ravel()]
-        req.sample_period = 0.01
-        req.weights = [float(v) for v in weights]
-        req.weight_switch_times = [float(v) for v in switch_times]
-        req.phase_weights = [float(v) for v in np.asarray(phase_weights, float).ravel()]
-        if constraint is not None:
-            names, t, q, qd, qdd = constraint
-            c = req.arm_constraint
-            c.model = self.model
-            c.shape_names = list(names)
-            c.time = [float(v) for v in t]
-            c.values = [float(v) for v in q.ravel()]
-            c.rates = [float(v) for v in qd.ravel()]
-            c.accels = [float(v) for v in qdd.ravel()]
-        req.optimize = True
-        req.publish = True
-        req.frame_id = "odom"
+        req = plan_request(self.model, times, waypoints, kind, weights, switch_times,
+                           phase_weights, constraint)
         n_before = len(self.ref_msgs)
         w0 = time.monotonic()
         resp = self.g._call(self.cli, req, timeout=300.0)
@@ -407,32 +415,88 @@ def _title(name, extra=""):
                       f"final {100 * m['final_position_error_m']:.1f} cm" + (extra and ", " + extra(m)))
 
 
-def pure_body():
+# Each 4.3 experiment's plan request, as the arguments of ``plan_request`` for the start
+# position p0 (m): shared by the graph runs and the planning-only measurement.
+def pure_body_request(p0):
     """4.3.1: 1.414 m (1 m x, 1 m y) in 4 s, ballbot without arms, weights body only."""
+    return "ballbot_3d", dict(times=[0.0, 4.0], waypoints=[p0, p0 + [1.0, 1.0]])
+
+
+def arm_forward_request(p0, T=13.0):
+    """4.3.2: 2 m forward with the arms only (W: body 0, each arm 0.5)."""
+    return "ballbot_3d_arms", dict(times=[0.0, T], waypoints=[p0, p0 + [2.0, 0.0]],
+                                   weights=[0.5, 0.5, 0.5, 0.5, 0.0, 0.0])
+
+
+def arm_lateral_request(p0, T=12.0):
+    """4.3.2: 1 m lateral (-y) with two weight matrices: right arm accelerates (phase 1),
+    left arm decelerates (phase 2), switch at T/2 (blended over the planner's
+    weight_blend_time). -y because arm joint 2 can swing outwards only (the right arm
+    outwards is -, the left arm outwards is +, hw_sim arms limits)."""
+    phases = [[0, 0, 1, 1, 0, 0], [1, 1, 0, 0, 0, 0]]
+    return "ballbot_3d_arms", dict(times=[0.0, T], waypoints=[p0, p0 + [0.0, -1.0]],
+                                   switch_times=[T / 2], phase_weights=phases)
+
+
+def fifty_fifty_request(p0, T=8.0):
+    """4.3.3: 2 m forward, body and arms share 50-50 (body 0.5, each arm 0.25)."""
+    return "ballbot_3d_arms", dict(times=[0.0, T], waypoints=[p0, p0 + [2.0, 0.0]],
+                                   weights=[0.25, 0.25, 0.25, 0.25, 0.5, 0.5])
+
+
+WAVING_GOALS = np.radians([[0, 0, 0, 0], [60, 30, -20, 0], [-30, 0, 70, -40], [45, 60, 20, 10],
+                           [0, 0, 0, 0]])
+
+
+def waving_request(p0):
+    """4.3.4: asymmetric arm constraint trajectories (four goal configurations), body
+    plans to keep the ball at its start (desired motion: rest)."""
+    from ballbot_planner import experiments as ex_
+
+    times = [(0.5, 2.5), (3.5, 5.5), (6.5, 8.5), (9.5, 11.5)]
+    t, q, qd, qdd = ex_.piecewise_nonic(times, WAVING_GOALS)
+    return "ballbot_3d_arms", dict(times=[0.0, float(t[-1])], waypoints=[p0, p0],
+                                   constraint=(ARMS, t, q, qd, qdd))
+
+
+def carrying_schedule(T_move=6.0, t_arm=2.0):
+    """(total duration, start of the move) of the carrying experiment (s)."""
+    t_hold0 = t_arm + 0.5
+    return t_hold0 + T_move + t_arm + 0.5, t_hold0
+
+
+def carrying_request(p0, T_move=6.0, t_arm=2.0):
+    """4.3.4: both arms 0 -> 90 deg forward, hold while moving 2 m, back to 0."""
+    from ballbot_planner import experiments as ex_
+
+    T, t_hold0 = carrying_schedule(T_move, t_arm)
+    goals = np.radians([[0, 0, 0, 0], [90, 0, 90, 0], [90, 0, 90, 0], [0, 0, 0, 0]])
+    times = [(0.0, t_arm), (t_arm + 0.25, t_arm + 0.5), (T - t_arm, T)]
+    t, q, qd, qdd = ex_.piecewise_nonic(times, goals)
+    wt, wp = ex_.hold_move_hold(p0, p0 + [2.0, 0.0], t_hold0, T_move, T - t_hold0 - T_move)
+    return "ballbot_3d_arms", dict(times=wt, waypoints=wp, kind="spline",
+                                   constraint=(ARMS, t, q, qd, qdd))
+
+
+def pure_body():
     def body(ex, p0):
-        out = ex.plan([0.0, 4.0], [p0, p0 + [1.0, 1.0]])
+        out = ex.plan(**pure_body_request(p0)[1])
         out["desired"] = "nonic (1, 1) m in 4 s, ballbot_3d, W = body"
         return out
     return _experiment("pure_body", "ballbot_3d", body, _title("pure body 1.414 m in 4 s"))
 
 
 def arm_forward(T=13.0):
-    """4.3.2: 2 m forward with the arms only (W: body 0, each arm 0.5)."""
     def body(ex, p0):
-        out = ex.plan([0.0, T], [p0, p0 + [2.0, 0.0]], weights=[0.5, 0.5, 0.5, 0.5, 0.0, 0.0])
+        out = ex.plan(**arm_forward_request(p0, T)[1])
         out["desired"] = f"nonic 2 m in +x in {T} s, W = diag(arm_left 0.5, arm_right 0.5, body 0)"
         return out
     return _experiment("arm_forward", "ballbot_3d_arms", body, _title("pure arm motion, 2 m forward"))
 
 
 def arm_lateral(T=12.0):
-    """4.3.2: 1 m lateral (-y) with two weight matrices: right arm accelerates (phase 1),
-    left arm decelerates (phase 2), switch at T/2 (blended over the planner's
-    weight_blend_time). -y because arm joint 2 can swing outwards only (the right arm
-    outwards is -, the left arm outwards is +, hw_sim arms limits)."""
     def body(ex, p0):
-        phases = [[0, 0, 1, 1, 0, 0], [1, 1, 0, 0, 0, 0]]
-        out = ex.plan([0.0, T], [p0, p0 + [0.0, -1.0]], switch_times=[T / 2], phase_weights=phases)
+        out = ex.plan(**arm_lateral_request(p0, T)[1])
         out["desired"] = (f"nonic 1 m in -y in {T} s; W phase 1 = right arm, phase 2 (from "
                           f"{T / 2} s) = left arm")
         return out
@@ -441,30 +505,19 @@ def arm_lateral(T=12.0):
 
 
 def fifty_fifty(T=8.0):
-    """4.3.3: 2 m forward, body and arms share 50-50 (body 0.5, each arm 0.25)."""
     def body(ex, p0):
-        out = ex.plan([0.0, T], [p0, p0 + [2.0, 0.0]], weights=[0.25, 0.25, 0.25, 0.25, 0.5, 0.5])
+        out = ex.plan(**fifty_fifty_request(p0, T)[1])
         out["desired"] = f"nonic 2 m in +x in {T} s, W = diag(arms 0.25 each, body 0.5)"
         return out
     return _experiment("fifty_fifty", "ballbot_3d_arms", body, _title("50-50 arm and body, 2 m"))
 
 
 def waving():
-    """4.3.4: asymmetric arm constraint trajectories (four goal configurations), body
-    plans to keep the ball at its start (desired motion: rest)."""
-    from ballbot_planner import experiments as ex_
-
-    goals = np.radians([[0, 0, 0, 0], [60, 30, -20, 0], [-30, 0, 70, -40], [45, 60, 20, 10],
-                        [0, 0, 0, 0]])
-    times = [(0.5, 2.5), (3.5, 5.5), (6.5, 8.5), (9.5, 11.5)]
-    t, q, qd, qdd = ex_.piecewise_nonic(times, goals)
-    T = float(t[-1])
-
     def body(ex, p0):
-        out = ex.plan([0.0, T], [p0, p0], constraint=(ARMS, t, q, qd, qdd))
+        out = ex.plan(**waving_request(p0)[1])
         out["desired"] = ("rest (nonic p0 -> p0) with both arms constrained through 4 asymmetric goal "
                           "configurations (deg, [L1, L2, R1, R2]): "
-                          + str(np.round(np.degrees(goals[1:]), 0).tolist()) + "; W = body")
+                          + str(np.round(np.degrees(WAVING_GOALS[1:]), 0).tolist()) + "; W = body")
         return out
 
     r = _experiment("waving", "ballbot_3d_arms", body, _title(
@@ -475,19 +528,11 @@ def waving():
 
 
 def carrying(T_move=6.0, t_arm=2.0):
-    """4.3.4: both arms 0 -> 90 deg forward, hold while moving 2 m, back to 0."""
-    from ballbot_planner import experiments as ex_
-
-    t_hold0 = t_arm + 0.5
-    T = t_hold0 + T_move + t_arm + 0.5
-    goals = np.radians([[0, 0, 0, 0], [90, 0, 90, 0], [90, 0, 90, 0], [0, 0, 0, 0]])
-    times = [(0.0, t_arm), (t_arm + 0.25, t_arm + 0.5), (T - t_arm, T)]
-    t, q, qd, qdd = ex_.piecewise_nonic(times, goals)
+    T, t_hold0 = carrying_schedule(T_move, t_arm)
     holding = (t_hold0, t_hold0 + T_move)
 
     def body(ex, p0):
-        wt, wp = ex_.hold_move_hold(p0, p0 + [2.0, 0.0], t_hold0, T_move, T - t_hold0 - T_move)
-        out = ex.plan(wt, wp, kind="spline", constraint=(ARMS, t, q, qd, qdd))
+        out = ex.plan(**carrying_request(p0, T_move, t_arm)[1])
         out["desired"] = (f"hold {t_hold0} s, nonic 2 m in +x in {T_move} s, hold; arms_1 0 -> 90 deg "
                           f"in {t_arm} s, held, back to 0 in the last {t_arm} s; W = body")
         return out
@@ -510,9 +555,47 @@ def carrying(T_move=6.0, t_arm=2.0):
         ex.close()
 
 
+PLAN_REQUESTS = {"pure_body": pure_body_request, "arm_forward": arm_forward_request,
+                 "arm_lateral": arm_lateral_request, "fifty_fifty": fifty_fifty_request,
+                 "waving": waving_request, "carrying": carrying_request}
+PLANNING_TARGET_S = 1.0
+
+
+def planning_only(names) -> dict:
+    """Each named 4.3 experiment's plan request through a shape_planner node of its own
+    (both models preloaded, as the graph runs preload theirs), no graph: the planner's
+    solve time and the call's wall time, client to reply. Start position (0, 0)."""
+    from planner import planner_service
+
+    p0 = np.zeros(2)
+    out = {}
+    with planner_service(["ballbot_3d", "ballbot_3d_arms"]) as call:
+        for name in names:
+            model, args = PLAN_REQUESTS[name](p0)
+            resp, wall = call(plan_request(model, publish=False, **args))
+            if not resp.success:
+                raise RuntimeError(f"{name}: plan refused: {resp.message}")
+            out[name] = {"planner_solve_time_s": float(resp.solve_time), "plan_call_wall_s": wall,
+                         "planner_sse_m2": float(resp.sse), "planner_message": resp.message,
+                         "target_s": PLANNING_TARGET_S,
+                         "meets": bool(resp.solve_time < PLANNING_TARGET_S
+                                       and wall < PLANNING_TARGET_S)}
+            print(f"  {name}: solve {resp.solve_time * 1e3:.1f} ms, call {wall * 1e3:.1f} ms; "
+                  f"{resp.message}", flush=True)
+    return out
+
+
 EXPERIMENTS = {"graceful": graceful, "pure_body": pure_body, "arm_forward": arm_forward,
                "arm_lateral": arm_lateral, "fifty_fifty": fifty_fifty, "waving": waving,
                "carrying": carrying}
+
+
+def _merge(name: str, record: dict) -> None:
+    """Merge one entry into the results file as it is now (other runs may have written)."""
+    RESULTS.parent.mkdir(parents=True, exist_ok=True)
+    results = json.loads(RESULTS.read_text()) if RESULTS.exists() else {}
+    results[name] = record
+    RESULTS.write_text(json.dumps(results, indent=2, default=float) + "\n")
 
 
 def main(argv=None) -> int:
@@ -520,11 +603,21 @@ def main(argv=None) -> int:
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(143))
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--only", nargs="+", metavar="NAME", help=f"any of {', '.join(EXPERIMENTS)}")
+    ap.add_argument("--plan-only", action="store_true",
+                    help="only the 4.3 experiments' plan requests, through a shape_planner node "
+                         "(no graph): solve and call times, into the entry 'planning_only'")
     args = ap.parse_args(argv)
     names = args.only or list(EXPERIMENTS)
     bad = [n for n in names if n not in EXPERIMENTS]
     if bad:
         ap.error(f"unknown experiment(s) {bad}; known: {list(EXPERIMENTS)}")
+    if args.plan_only:
+        r = planning_only([n for n in names if n in PLAN_REQUESTS])
+        r["command"] = "./ballbot exec -- python bench/planner_experiments.py --plan-only"
+        r["date"] = time.strftime("%Y-%m-%dT%H:%M:%S")
+        _merge("planning_only", r)
+        print(f"wrote {RESULTS.relative_to(ROOT)}")
+        return 0
     OUT.mkdir(parents=True, exist_ok=True)
     for name in names:
         w0 = time.monotonic()
@@ -538,11 +631,7 @@ def main(argv=None) -> int:
         r["command"] = f"./ballbot exec -- python bench/planner_experiments.py --only {name}"
         r["date"] = time.strftime("%Y-%m-%dT%H:%M:%S")
         print(f"== {name}: {json.dumps(r, default=float)}", flush=True)
-        RESULTS.parent.mkdir(parents=True, exist_ok=True)
-        # merge into the file as it is now (other runs may have written meanwhile)
-        results = json.loads(RESULTS.read_text()) if RESULTS.exists() else {}
-        results[name] = r
-        RESULTS.write_text(json.dumps(results, indent=2, default=float) + "\n")
+        _merge(name, r)
     print(f"wrote {RESULTS.relative_to(ROOT)} and {OUT.relative_to(ROOT)}/*.png")
     return 0
 
