@@ -43,7 +43,8 @@ Three figures per model and method:
 ``speedup`` / ``speedup_cold`` (and ``_thesis``) are collocation / shape planner, warm
 and cold, same run; target: warm at least the thesis's factor (46, 58, 25, 70), cold at
 least 100. ``new_duration_s``: a new duration in a running process (what the navigator
-and the palette builder see). ``ballbot_3d_arms.shape_planner.arms_only_two_phase``:
+and the palette builder see), against collocation's build and solve in a running
+process in ``speedup_new_duration``. ``ballbot_3d_arms.shape_planner.arms_only_two_phase``:
 the densest layout, arms only with two weight phases (right arm, then left, blended at
 T/2), 2 m along -y in 16 s + k 13.7 ms (every sample an integration node).
 """
@@ -173,6 +174,10 @@ def bench_warm(name: str, runs: int) -> list[dict]:
         {"metric": f"{name}.shape_planner.new_duration_s", "value": statistics.median(new),
          "unit": "s", "target": None, "better": "lower",
          "note": f"a new duration ({len(new)} of them) in a running process, median"},
+        {"metric": f"{name}.speedup_new_duration", "value": (col.setup_time + col_med)
+         / statistics.median(new), "unit": "x", "target": None, "better": "higher",
+         "note": "a new duration in a running process: collocation setup_s + median_s over "
+                 "the shape planner's new_duration_s"},
     ]
     return records
 

@@ -17,7 +17,8 @@ CasADi's AD, IPOPT (MUMPS) with print_level 0. The same objective and the same
 evaluation instants as the shape planner (``ShapePlanner`` with sse_period = T/N).
 Stopping: IPOPT's own convergence (tol 1e-8, the default), or earlier through an
 iteration callback as soon as an iterate is feasible (max constraint violation <=
-``feasibility_tol``) and its SSE <= ``tolerance`` (Table 4.1: 1e-3 m^2).
+``feasibility_tol``) and its SSE <= ``tolerance`` (default: the shape planner's configured
+``sse_tolerance``, Table 4.1's 1e-3 m^2).
 
 Fairness of the timing: ``CollocationPlanner(model, duration)`` builds the NLP of one
 duration (symbolic graph, the Opti object and the IPOPT instance, reported as
@@ -105,7 +106,7 @@ class _EarlyStop(ca.Callback):
 class CollocationPlanner:
     """Trapezoidal direct collocation over N intervals for one model and duration."""
 
-    def __init__(self, model, duration: float, intervals: int = 100, tolerance: float = 1e-3,
+    def __init__(self, model, duration: float, intervals: int = 100, tolerance: float | None = None,
                  feasibility_tol: float = 1e-6, ipopt_tol: float = 1e-8, max_iter: int = 500,
                  early_stop: bool = True, formulation: str = "implicit", expand: bool = True):
         t0 = time.perf_counter()
@@ -113,6 +114,9 @@ class CollocationPlanner:
         self.N = int(intervals)
         self.duration = float(duration)
         self.t = grid(self.duration, self.duration / self.N)
+        if tolerance is None:        # the shape planner's SSE tolerance (one configured value)
+            from .shape_planner import planner_config
+            tolerance = planner_config()["sse_tolerance"]
         self.tolerance = float(tolerance)
         self.feasibility_tol = float(feasibility_tol)
         n, m, N = model.n, model.m, self.N

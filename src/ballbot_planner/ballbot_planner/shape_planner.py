@@ -158,7 +158,7 @@ class ShapePlan:
     second-order gains (zeros for the thesis map), ``sse`` (m^2 at the evaluation
     instants), ``sse_initial`` (with the initial guess), ``tolerance``, ``iterations``,
     ``evaluations`` (native residual calls), ``solve_time`` (s), ``eval_index`` (sample
-    indices of the evaluation instants), ``eval_t``, ``eval_position`` (the fast path's
+    indices of the evaluation instants), ``eval_t``, ``eval_position`` (the residual's
     predicted ball position there, (N_e, n_x) m), ``node_index`` (the integration
     nodes), ``reason`` / ``message`` (why it stopped), ``sse_history``.
 

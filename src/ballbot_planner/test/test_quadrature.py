@@ -1,4 +1,4 @@
-"""Fourth-order double integration used by the shape planner's fast path."""
+"""Fourth-order double integration used by the shape planner's residual."""
 import numpy as np
 import pytest
 
@@ -40,3 +40,14 @@ def test_matrices_equal_the_recursion():
     assert np.allclose(1e-4 * Lp @ a, p, atol=1e-14)
     with pytest.raises(ValueError):
         Quadrature([0, 2, 2])
+
+
+@pytest.mark.parametrize("nodes", [np.arange(2), np.arange(3), np.arange(5), np.r_[0:100:10, 100, 103],
+                                   np.r_[0:1000:10, 1000, 1001], np.arange(1001)])
+def test_position_rows_are_rows_of_the_position_map(nodes):
+    """The residual's integration rows (column sums plus a band) equal the dense map's."""
+    Q = Quadrature(nodes)
+    _, Lp = Q.matrices()
+    n = len(nodes)
+    rows = np.unique(np.r_[0, 1, n // 2, n - 2, n - 1, np.arange(0, n, 7)].clip(0, n - 1))
+    assert np.allclose(Q.position_rows(rows), Lp[rows], rtol=0, atol=1e-12 * np.abs(Lp).max())

@@ -1,5 +1,5 @@
 """The shape trajectory planner (4.2) on the four models (thesis and second-order shape
-maps, the compiled fast path against a fine-grid simulation), and the collocation
+maps, the residual's node prediction against a fine-grid simulation), and the collocation
 baseline."""
 import numpy as np
 import pytest
@@ -138,7 +138,7 @@ def _reference_positions(p, plan, desired, dt=0.001):
 @pytest.mark.parametrize("name,duration", [("planar_ballbot", 10.0), ("ballbot_3d", 10.0),
                                            ("ballbot_3d", 3.0), ("ballbot_3d_arms", 10.0)])
 def test_fast_path_prediction_equals_a_fine_grid_simulation(name, duration, form):
-    """The fast path evaluates Gamma only at the integration nodes (0.1 s apart for 10 s)
+    """The residual evaluates Gamma only at the integration nodes (0.1 s apart for 10 s)
     and integrates to 4th order; a 1 ms simulation of the model driven by the planned
     shape agrees within 1e-5 m at the evaluation instants (and so does the plan's own
     sample-grid output)."""
