@@ -90,10 +90,11 @@ class Quadrature:
         uv, up = np.empty((segs, w)), np.empty((segs, w))
         general = np.ones(segs, dtype=bool)
         if w == 4:
-            for g, gv, gp in zip(_UNIFORM, *_UNIFORM_WEIGHTS):
-                match = np.abs(u - g).max(axis=1) < 1e-9
-                uv[match], up[match] = gv, gp
-                general &= ~match
+            # equally spaced stencils are one of _UNIFORM, told apart by their first offset
+            uniform = np.abs(np.diff(u, axis=1) - 1.0).max(axis=1) < 1e-9
+            kind = np.rint(-u[uniform, 0]).astype(int)
+            uv[uniform], up[uniform] = _UNIFORM_WEIGHTS[0][kind], _UNIFORM_WEIGHTS[1][kind]
+            general = ~uniform
         if general.any():
             uv[general], up[general] = _stencil_weights(u[general])
         self.start = start
@@ -137,22 +138,20 @@ class Quadrature:
         n = self.nodes.size
         if rows.size and (rows.min() < 0 or rows.max() >= n):
             raise ValueError(f"position_rows: rows must lie in [0, {n - 1}]")
-        s_next = self.nodes[1:, None]
-        moment = s_next * self.wv - self.wp                     # (segs, w)
+        moment = self.nodes[1:, None] * self.wv - self.wp          # (segs, w)
         cols = self._gather.ravel()
         FV = np.bincount(cols, self.wv.ravel(), n)
         FM = np.bincount(cols, moment.ravel(), n)
         s_K = self.nodes[rows]
         first = np.append(self.start, n)[rows]                  # first column of segment K
-        out = s_K[:, None] * FV - FM
-        out[np.arange(n) >= first[:, None]] = 0.0
+        out = np.where(np.arange(n) < first[:, None], np.multiply.outer(s_K, FV) - FM, 0.0)
         # segments k < K reach at most 5 segments back into columns >= first[K]
-        k = rows[:, None, None] - np.arange(1, 7)[None, :, None]          # (N_r, 6, 1)
-        valid = k >= 0
-        k = np.maximum(k, 0)
-        i = np.arange(self.width)[None, None, :]
-        j = self._gather[k, i]                                            # (N_r, 6, w)
-        inside = valid & (j >= first[:, None, None])
-        values = np.where(inside, s_K[:, None, None] * self.wv[k, i] - moment[k, i], 0.0)
-        np.add.at(out, (np.arange(rows.size)[:, None, None], j), values)
+        k = (rows[:, None] - np.arange(1, 7)).ravel()
+        e = np.repeat(np.arange(rows.size), 6)
+        keep = k >= 0
+        k, e = k[keep], e[keep]
+        j = self._gather[k]                                        # (m, w)
+        inside = j >= first[e, None]
+        values = s_K[e, None] * self.wv[k] - moment[k]
+        np.add.at(out, (np.broadcast_to(e[:, None], j.shape)[inside], j[inside]), values[inside])
         return out

@@ -82,7 +82,6 @@ from typing import Callable, Sequence
 
 import casadi as ca
 import numpy as np
-from scipy.linalg.lapack import dposv as _posv
 
 from ballbot_common.node_params import node_defaults
 from ballbot_dynamics import shape
@@ -97,6 +96,8 @@ __all__ = ["ShapePlanner", "ShapePlan", "AccelerationBounds", "ArmConstraint", "
            "double_integral", "SHAPE_MAPS", "planner_config", "levenberg_marquardt", "LMResult"]
 
 SHAPE_MAPS = ("second_order", "thesis")
+#: the nonic basis rows of p(0) and p'(0): the coefficients c_0 and c_1
+_START_BASIS = np.eye(2, 10)
 PACKAGE = "ballbot_planner"
 CONFIG_NODE = "shape_planner"
 
@@ -239,11 +240,12 @@ class LMResult:
 
 def _damped_step(evaluation: Evaluation, damping: float, scale: np.ndarray):
     """(step, predicted decrease) of the Marquardt-scaled damped Gauss-Newton model, or
-    (None, 0) when H + damping diag(scale) is not positive definite or not finite."""
+    (None, 0) when H + damping diag(scale) is singular or the step not finite (H = J^T J
+    is positive semi-definite and scale > 0, so the system is positive definite)."""
     H, g = evaluation.H, evaluation.g
-    # H + damping diag(scale) is symmetric positive definite: Cholesky solve
-    _, step, info = _posv(H + np.diag(damping * scale), -g)
-    if info != 0:
+    try:
+        step = np.linalg.solve(H + np.diag(damping * scale), -g)
+    except np.linalg.LinAlgError:
         return None, 0.0
     predicted = -float(2.0 * (g @ step) + step @ (H @ step))
     return (step, predicted) if math.isfinite(predicted) else (None, 0.0)
@@ -460,16 +462,15 @@ class ShapePlanner:
         self.P_x, self.P_s = self._position_map(model)
         self.P_x_inv = np.linalg.inv(self.P_x)
         self.K0 = shape.K_qx(model)
-        # linearisation at the origin: Gamma ~ K_qs q_s + D1 q_s' + D2 q_s''
-        z = np.zeros(self.ns)
-        _, D1, D2 = (np.asarray(j) for j in model.f_gamma_jacobian(z, z, z))
-        self.D1, self.D2 = D1, D2
-        #: ball-acceleration error per unit q_s'' in q_x units: p'' = P_x (K_qs q_s + E q_s'')
-        self.E = D2 + self.P_x_inv @ self.P_s
-        self._I_Pi = np.hstack([np.eye(self.nx), self.P_x_inv.T])
-        self.K0.flags.writeable = False
         #: Gamma and its Jacobian at the nodes (compiled once per model, loaded from disk)
         self.gamma = gamma_nodes(model, native)
+        # linearisation at the origin: Gamma ~ K_qs q_s + D1 q_s' + D2 q_s''
+        _, J = self.gamma.with_jacobian(np.zeros((1, 3 * self.ns)))
+        self.D1, self.D2 = J[0, :, self.ns:2 * self.ns], J[0, :, 2 * self.ns:]
+        #: ball-acceleration error per unit q_s'' in q_x units: p'' = P_x (K_qs q_s + E q_s'')
+        self.E = self.D2 + self.P_x_inv @ self.P_s
+        self._I_Pi = np.hstack([np.eye(self.nx), self.P_x_inv.T])
+        self.K0.flags.writeable = False
         self._layouts: dict[tuple, _Layout] = {}
         self._bases: dict[tuple, dict] = {}
         self._weights: dict = {}
@@ -704,7 +705,7 @@ class ShapePlanner:
         if optimize and R.npar > 0:
             # residual-only first when the initial guess may meet the tolerance (it did the
             # last time for this problem structure); the accepted iterates do not depend on it
-            cheap_first = position and tol > 0 and self._guess_met.get(problem.structure, True)
+            cheap_first = position and tol > 0 and self._guess_met.get(problem.structure, False)
             result = levenberg_marquardt(R.evaluate, problem.theta0, tol, ftol, max_it,
                                          jacobian_first=not cheap_first)
         else:
@@ -821,9 +822,10 @@ class ShapePlanner:
                 raise PlanningError("desired trajectory is not finite")
             basis = ctx.get("basis")
             if basis is None:   # one basis: [a rows (N_n n_d); eval positions; p(0); p'(0)]
-                B = Nonic.basis(h * nodes, kmax)
-                Bn = np.ascontiguousarray(np.swapaxes(B[rows], 0, 1)).reshape(-1, 10)
-                basis = ctx["basis"] = np.vstack([Bn, B[0][layout.eval_pos], B[0][:1], B[1][:1]])
+                t_eval = ctx["eval_t"]
+                basis = ctx["basis"] = np.vstack([
+                    Nonic.basis_of(h * nodes, rows).reshape(-1, 10),
+                    Nonic.basis_of(t_eval, [0])[:, 0], _START_BASIS])
             Y = basis @ (c @ self._I_Pi)                     # [ball units | q_x units]
             nn = nodes.size * nd
             return (Y[:nn, nx:].reshape(nodes.size, nd, nx), Y[nn:-2, :nx], Y[-2:, :nx],

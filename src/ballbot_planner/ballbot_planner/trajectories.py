@@ -114,12 +114,18 @@ class Nonic:
     @staticmethod
     def basis(t, kmax: int) -> np.ndarray:
         """(kmax + 1, len(t), 10): d^k/dt^k [1, t, ..., t^9] (the Vandermonde rows)."""
-        t = np.atleast_1d(np.asarray(t, dtype=float))
-        k = np.arange(kmax + 1)
         if kmax >= 10:   # derivatives beyond the 9th vanish
-            return np.concatenate([Nonic.basis(t, 9), np.zeros((kmax - 9, t.size, 10))])
+            return np.concatenate([Nonic.basis(t, 9), np.zeros((kmax - 9, np.size(t), 10))])
+        return Nonic.basis_of(t, np.arange(kmax + 1)).transpose(1, 0, 2)
+
+    @staticmethod
+    def basis_of(t, orders) -> np.ndarray:
+        """(len(t), len(orders), 10): the basis rows of the derivative orders (each <= 9)
+        at each time, so that ``basis_of(t, k) @ coefficients`` are those derivatives."""
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        k = np.asarray(orders, dtype=int)
         powers = t[:, None] ** np.arange(10)                              # (N, 10)
-        return _FALLING[k][:, None, :] * powers[:, _SHIFT[k]].transpose(1, 0, 2)
+        return _FALLING[k] * powers[:, _SHIFT[k]]
 
     def evaluate(self, t, derivative: int = 0) -> np.ndarray:
         """d^k p / dt^k at times t (s), (len(t), dim)."""

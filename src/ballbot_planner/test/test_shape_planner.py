@@ -319,3 +319,28 @@ def test_collocation_baseline_reaches_tolerance_cart_pole():
     plan = p.plan(line(p))
     # the same evaluation instants: shape planner's SSE grid equals the collocation nodes
     assert np.allclose(plan.t[plan.eval_index], res.t)
+
+
+def test_planner_and_service_defaults_come_from_the_yaml(monkeypatch):
+    """No default is written in Python: a changed configuration reaches the library planner,
+    its bounds and the service config."""
+    from ballbot_planner import planning_service, shape_planner
+
+    config = shape_planner.planner_config()
+    changed = dict(config, default_sample_period=0.02, sse_period=0.2, sse_tolerance=5e-4,
+                   max_iterations=7, function_tolerance=1e-7, shape_map="thesis",
+                   integration_intervals=40, acceleration_bound_body=1.5,
+                   acceleration_bound_arm=0.05, switch_acceleration_tolerance=0.001)
+    monkeypatch.setattr(shape_planner, "planner_config", lambda: dict(changed))
+    monkeypatch.setattr(planning_service, "planner_config", lambda: dict(changed))
+    p = ShapePlanner(load_model("cart_pole"))
+    assert (p.sample_period, p.sse_period, p.tolerance, p.max_iterations, p.function_tolerance,
+            p.shape_map, p.integration_intervals) == (0.02, 0.2, 5e-4, 7, 1e-7, "thesis", 40)
+    assert (p.bounds.body, p.bounds.arm, p.bounds.switch) == (1.5, 0.05, 0.001)
+    service = planning_service.ServiceConfig.from_values()
+    assert service.default_sample_period == 0.02 and service.shape_map == "thesis"
+    assert service.integration_intervals == 40
+    # the service's planner takes every planning parameter from its config
+    sp = planning_service.PlanningService().planner("cart_pole", 0.02)
+    assert (sp.tolerance, sp.integration_intervals, sp.bounds.arm) == (5e-4, 40, 0.05)
+    assert CollocationPlanner(load_model("cart_pole"), 1.0, intervals=10).tolerance == 5e-4
