@@ -292,10 +292,11 @@ def levenberg_marquardt(evaluate: Callable[[np.ndarray, bool], Evaluation], thet
                         jacobian_first: bool = True) -> LMResult:
     """Minimise ``evaluate(theta, jacobian).cost`` from ``theta``.
 
-    Stops when the SSE reaches ``tolerance``, when the damped Gauss-Newton model
-    predicts (before any trial) or an accepted step achieves a decrease below
-    ``function_tolerance`` (1 + cost), when no damping up to 1e12 decreases the cost,
-    or after ``max_iterations`` accepted steps. ``evaluate(theta, False)`` may omit the
+    Marquardt-scaled damping, multiplied by 4 after a rejected trial and relaxed by
+    Nielsen's rule after an accepted one. Stops when the SSE reaches ``tolerance``, when
+    the damped Gauss-Newton model predicts (before any trial) or an accepted step
+    achieves a decrease below ``function_tolerance`` (1 + cost), when no damping up to
+    1e12 decreases the cost, or after ``max_iterations`` accepted steps. ``evaluate(theta, False)`` may omit the
     Jacobian (``H``, ``g`` None): trial steps are evaluated so, and the Jacobian only
     where a step is accepted and the search goes on. ``jacobian_first`` False: the first
     evaluation is residual-only too (worth it when the initial guess is expected to
@@ -329,7 +330,10 @@ def levenberg_marquardt(evaluate: Callable[[np.ndarray, bool], Evaluation], thet
             break
         decrease, previous = current.cost - search.trial.cost, current.cost
         theta, current = theta + search.step, search.trial
-        damping = max(search.damping / 3.0, MIN_DAMPING)
+        # Nielsen's update: relax the damping by how well the model predicted the decrease
+        # (down to a third of it), which avoids the reject-accept alternation of a fixed /3
+        gain = decrease / search.predicted if search.predicted > 0 else 0.0
+        damping = max(search.damping * max(1.0 / 3.0, 1.0 - (2.0 * gain - 1.0) ** 3), MIN_DAMPING)
         history.append(current.sse)
         if current.sse <= tolerance:
             reason = f"tolerance met after {iterations} LM iterations"

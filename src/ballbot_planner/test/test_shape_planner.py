@@ -344,3 +344,14 @@ def test_planner_and_service_defaults_come_from_the_yaml(monkeypatch):
     sp = planning_service.PlanningService().planner("cart_pole", 0.02)
     assert (sp.tolerance, sp.integration_intervals, sp.bounds.arm) == (5e-4, 40, 0.05)
     assert CollocationPlanner(load_model("cart_pole"), 1.0, intervals=10).tolerance == 5e-4
+
+
+def test_without_a_compiler_the_plan_is_the_same():
+    """native=False evaluates Gamma in CasADi's virtual machine: slower, identical plan."""
+    p = planner("planar_ballbot")
+    vm = ShapePlanner(p.model, native=False)
+    assert p.gamma.native and not vm.gamma.native
+    d = line(p, duration=7.31)
+    a, b = p.plan(d), vm.plan(d)
+    assert b.sse == pytest.approx(a.sse, rel=1e-9) and np.allclose(b.K2, a.K2, rtol=1e-9)
+    assert np.allclose(b.position, a.position, atol=1e-12)
