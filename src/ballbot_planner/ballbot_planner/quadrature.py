@@ -30,24 +30,24 @@ __all__ = ["Quadrature"]
 def _lagrange_weights(u: np.ndarray):
     """(wv, wp) for stencils u (k, w) in units of the segment length (the segment is
     [0, 1]): wv_i = int_0^1 l_i, wp_i = int_0^1 (1 - y) l_i for the Lagrange basis l_i
-    of the stencil points, in closed form (numerator polynomial expanded in powers)."""
+    of the stencil points, in closed form: l_i's numerator prod_{m != i} (y - u_m) is the
+    stencil polynomial divided by (y - u_i) (synthetic division), its denominator that
+    product at y = u_i."""
     k, w = u.shape
-    mu_v = 1.0 / np.arange(1, w + 1)                          # int_0^1 y^m
-    mu_p = 1.0 / (np.arange(1, w + 1) * np.arange(2, w + 2))  # int_0^1 (1 - y) y^m
-    wv, wp = np.empty((k, w)), np.empty((k, w))
-    for i in range(w):
-        coeffs = np.zeros((k, w))
-        coeffs[:, 0] = 1.0
-        denominator = np.ones(k)
-        for m in range(w):
-            if m == i:
-                continue
-            coeffs[:, 1:] = coeffs[:, :-1] - u[:, m:m + 1] * coeffs[:, 1:]
-            coeffs[:, 0] *= -u[:, m]
-            denominator *= u[:, i] - u[:, m]
-        wv[:, i] = coeffs @ mu_v / denominator
-        wp[:, i] = coeffs @ mu_p / denominator
-    return wv, wp
+    full = np.zeros((k, w + 1))           # prod_m (y - u_m), coefficients from y^w down
+    full[:, 0] = 1.0
+    for m in range(w):
+        full[:, 1:] -= u[:, m:m + 1] * full[:, :-1].copy()
+    numerator = np.empty((k, w, w))       # (segment, i, coefficient from y^(w-1) down)
+    numerator[:, :, 0] = 1.0
+    for j in range(1, w):
+        numerator[:, :, j] = full[:, j:j + 1] + u * numerator[:, :, j - 1]
+    differences = u[:, :, None] - u[:, None, :] + np.eye(w)
+    denominator = differences.prod(axis=2)
+    powers = np.arange(w - 1, -1, -1)     # the degree of each coefficient
+    mu_v = 1.0 / (powers + 1)                          # int_0^1 y^m
+    mu_p = 1.0 / ((powers + 1) * (powers + 2))         # int_0^1 (1 - y) y^m
+    return numerator @ mu_v / denominator, numerator @ mu_p / denominator
 
 
 #: the stencils of uniformly spaced nodes (first segment, interior, last segment), in
