@@ -113,23 +113,31 @@ class FreeGains:
     """The free gains theta: the entries (``rows``, ``cols``) of K, then, for the
     second-order map, the same entries of K2. ``shape_rows`` (n_p,) is the shape row of
     each entry; ``input_columns`` (3, n_p) the columns of the map inputs (N_n, n_d n_x)
-    each entry multiplies in U, U', U'' (a, a', a'' for K; b, b', b'' for K2)."""
+    each entry multiplies in U, U', U'' (a, a', a'' for K; b, b', b'' for K2).
+    ``reached`` (n_r,) the shape variables the gains move (the rows W ever gives the
+    chosen shape sets; the others stay at q^c) and ``z_columns`` (3 n_r,) their places in
+    z = [q_s, q_s', q_s'']."""
 
     rows: np.ndarray
     cols: np.ndarray
     shape_rows: np.ndarray
     input_columns: np.ndarray
+    reached: np.ndarray
+    z_columns: np.ndarray
 
     @classmethod
-    def of(cls, used_rows, nx: int, shape_map: str) -> "FreeGains":
-        """All columns of the shape rows ``used_rows`` (those the weights select)."""
+    def of(cls, used_rows, reached, ns: int, nx: int, shape_map: str) -> "FreeGains":
+        """All columns of the shape rows ``used_rows`` (those the weights select), moving
+        the shape variables ``reached`` of ``ns``."""
         rows = np.repeat(np.asarray(used_rows, dtype=int), nx)
         cols = np.tile(np.arange(nx), len(used_rows))
         blocks = 2 if shape_map == "second_order" else 1
         which = np.repeat(np.arange(blocks), rows.size)
         c = np.tile(cols, blocks)
         input_columns = np.stack([(3 * which + k) * nx + c for k in range(3)])
-        return cls(rows, cols, np.tile(rows, blocks), input_columns)
+        reached = np.asarray(reached, dtype=int)
+        z_columns = (np.arange(3)[:, None] * ns + reached[None, :]).ravel()
+        return cls(rows, cols, np.tile(rows, blocks), input_columns, reached, z_columns)
 
     @property
     def size(self) -> int:
@@ -137,23 +145,30 @@ class FreeGains:
 
 
 def affine_shape(gains: FreeGains, A: np.ndarray, W, Wd=None, Wdd=None, constraint=None):
-    """The shape at the nodes as z(theta) = base + gain @ theta.
+    """The shape at the nodes as z(theta) = base + gain @ theta, gain restricted to the
+    shape variables the gains reach.
 
     ``A`` (N_n, n_d, n_x) the map inputs a, a', a'' (then b, b', b''), q_x units;
     ``W`` (n_s, n_s) constant weights, or (N_n, n_s, n_s) per node with ``Wd``, ``Wdd``
     its time derivatives; ``constraint`` None or (q^c, q^c', q^c'') each (N_n, n_s).
-    Returns base (N_n, 3, n_s) or None (no constraint: zero) and gain (N_n, 3, n_s, n_p).
+    Returns base (N_n, 3, n_s) or None (no constraint: zero) and gain (N_n, 3, n_r, n_p)
+    (rows ``gains.reached``).
     """
     inputs = A.reshape(A.shape[0], -1)[:, gains.input_columns]       # (N_n, 3, n_p)
-    rows = gains.shape_rows
+    rows, reached = gains.shape_rows, gains.reached
     W = np.asarray(W, dtype=float)
     if W.ndim == 2:
-        gain = W[:, rows] * inputs[:, :, None, :]
+        gain = W[np.ix_(reached, rows)] * inputs[:, :, None, :]
     else:
-        Wr, Wdr, Wddr = W[:, :, rows], Wd[:, :, rows], Wdd[:, :, rows]
+        Wr, Wdr, Wddr = (M[:, reached][:, :, rows] for M in (W, Wd, Wdd))
         u, u1, u2 = (inputs[:, None, k] for k in range(3))          # (N_n, 1, n_p)
-        gain = np.stack([Wr * u, Wdr * u + Wr * u1, Wddr * u + 2.0 * Wdr * u1 + Wr * u2],
-                        axis=1)
+        gain = np.empty((A.shape[0], 3) + Wr.shape[1:])
+        np.multiply(Wr, u, out=gain[:, 0])
+        np.multiply(Wdr, u, out=gain[:, 1])
+        gain[:, 1] += Wr * u1
+        np.multiply(Wddr, u, out=gain[:, 2])
+        gain[:, 2] += 2.0 * Wdr * u1
+        gain[:, 2] += Wr * u2
     base = None if constraint is None else np.stack(
         [np.asarray(c, dtype=float) for c in constraint], axis=1)
     return base, gain
@@ -177,8 +192,8 @@ class Evaluation:
 class ShapeResidual:
     """Ball-position errors at the evaluation instants as a function of the free gains.
 
-    ``gamma`` the model's ``GammaNodes``; ``P_x``, ``P_s`` the position map; ``base``
-    (or None), ``gain`` from ``affine_shape``; ``integration`` (N_e, N_n) rows of
+    ``gamma`` the model's ``GammaNodes``; ``P_x``, ``P_s`` the position map; ``gains``
+    the ``FreeGains``, ``base`` (or None), ``gain`` from ``affine_shape``; ``integration`` (N_e, N_n) rows of
     ``Quadrature``'s Lp at the evaluation instants (sample-index units), ``h`` (s) the
     sample period, ``t_eval`` (N_e,) s, ``eval_pos`` their positions among the nodes,
     ``pd`` (N_e, n_x) desired ball positions there, ``pv0`` (2, n_x) the desired position
@@ -186,35 +201,44 @@ class ShapeResidual:
     the node weights (N_n, 1)) for the thesis's acceleration objective (4.34).
     """
 
-    def __init__(self, gamma: GammaNodes, P_x, P_s, base, gain, integration, h: float,
-                 t_eval, eval_pos, pd, pv0, acceleration=None):
+    def __init__(self, gamma: GammaNodes, P_x, P_s, gains: FreeGains, base, gain, integration,
+                 h: float, t_eval, eval_pos, pd, pv0, acceleration=None):
         self.gamma = gamma
-        self.n_nodes, _, self.ns, self.npar = gain.shape
+        self.n_nodes, _, n_reached, self.npar = gain.shape
+        self.ns = gamma.ns
         self.nx = P_x.shape[0]
         self.integration = integration
         #: the double integral's scale and the position map in one: p = P_x h^2 (Lp q_x'')
         self.P_x_h2 = np.asarray(P_x, dtype=float) * (h * h)
         self.base = None if base is None else base.reshape(self.n_nodes, 3 * self.ns)
-        self.gain = gain.reshape(self.n_nodes, 3 * self.ns, self.npar)
+        self.gain = gain.reshape(self.n_nodes, 3 * n_reached, self.npar)
+        #: where the reached shape variables sit in z (None: all of them, in order)
+        self.z_columns = None if n_reached == self.ns else gains.z_columns
         Ps = np.asarray(P_s, dtype=float)
+        Ps_reached = Ps[:, gains.reached]
         t = np.asarray(t_eval, dtype=float)[:, None]
         # p^p minus the integral, affine in theta: offset (N_e, n_x) + slope (N_e, n_x, n_p)
         offset = pv0[0] + t * pv0[1]
         if base is not None:
             offset = offset + (base[eval_pos, 0] - base[0, 0]) @ Ps.T - t * (base[0, 1] @ Ps.T)
-        self.slope = (np.matmul(Ps, gain[eval_pos, 0] - gain[0, 0])
-                      - t[:, :, None] * (Ps @ gain[0, 1]))
+        self.slope = (np.matmul(Ps_reached, gain[eval_pos, 0] - gain[0, 0])
+                      - t[:, :, None] * (Ps_reached @ gain[0, 1]))
         self.target = pd - offset
         self.acceleration = None
         if acceleration is not None:
             desired_qxdd, root_weights = acceleration
             PiPs = np.linalg.solve(P_x, Ps)
-            self.acceleration = (np.asarray(desired_qxdd, dtype=float), root_weights, PiPs)
+            self.acceleration = (np.asarray(desired_qxdd, dtype=float), root_weights, PiPs,
+                                 PiPs[:, gains.reached])
 
     def shape(self, theta) -> np.ndarray:
         """z (N_n, 3 n_s) at the nodes for gains theta."""
-        z = self.gain @ theta
-        return z if self.base is None else z + self.base
+        moved = self.gain @ theta
+        if self.z_columns is None:
+            return moved if self.base is None else moved + self.base
+        z = np.zeros((self.n_nodes, 3 * self.ns)) if self.base is None else self.base.copy()
+        z[:, self.z_columns] += moved
+        return z
 
     def evaluate(self, theta, jacobian: bool) -> Evaluation:
         z = self.shape(theta)
@@ -227,6 +251,8 @@ class ShapeResidual:
             r = self._acceleration_residual(z, G)
             return Evaluation(float(r @ r), sse, residual)
         G, J = self.gamma.with_jacobian(z)
+        if self.z_columns is not None:
+            J = J[:, :, self.z_columns]
         dG = np.matmul(J, self.gain)                                  # (N_n, n_x, n_p)
         residual = self.target - self.slope @ theta - (self.integration @ G) @ self.P_x_h2.T
         sse = float(np.vdot(residual, residual))
@@ -236,13 +262,15 @@ class ShapeResidual:
             Jr = -(self.slope + np.matmul(self.P_x_h2, integrated)).reshape(-1, self.npar)
         else:
             r = self._acceleration_residual(z, G)
-            _, root_weights, PiPs = self.acceleration
-            dqsdd = self.gain[:, 2 * self.ns:]
-            Jr = -(root_weights[:, :, None] * (np.matmul(PiPs, dqsdd) + dG)).reshape(-1, self.npar)
+            _, root_weights, _, PiPs_reached = self.acceleration
+            n_reached = self.gain.shape[1] // 3
+            dqsdd = self.gain[:, 2 * n_reached:]
+            Jr = -(root_weights[:, :, None] * (np.matmul(PiPs_reached, dqsdd) + dG)
+                   ).reshape(-1, self.npar)
         return Evaluation(float(r @ r), sse, residual, Jr, Jr.T @ Jr, Jr.T @ r)
 
     def _acceleration_residual(self, z, G) -> np.ndarray:
-        desired_qxdd, root_weights, PiPs = self.acceleration
+        desired_qxdd, root_weights, PiPs, _ = self.acceleration
         qsdd = z[:, 2 * self.ns:]
         return (root_weights * (desired_qxdd - qsdd @ PiPs.T - G)).ravel()
 

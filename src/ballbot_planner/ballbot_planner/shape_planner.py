@@ -371,6 +371,7 @@ class _Weights:
 
     schedule: wlib.PhaseSchedule
     rows: list              # shape rows the schedule ever uses
+    reached: list           # shape variables W ever maps those rows to
     set_blocks: list        # constant W: P_x W_jj per shape set (for the bound check)
     W: np.ndarray | None    # constant W, or None for a per-phase schedule
     K2_0: np.ndarray | None = None   # second-order initial gain for a constant W
@@ -541,11 +542,12 @@ class ShapePlanner:
         N = max(1, int(round(duration / self.sample_period))) + 1
         return N, duration / (N - 1)
 
-    def _free_gains(self, rows, shape_map) -> FreeGains:
-        key = (tuple(rows), shape_map)
+    def _free_gains(self, info: _Weights, shape_map) -> FreeGains:
+        key = (tuple(info.rows), tuple(info.reached), shape_map)
         gains = self._free_gain_cache.get(key)
         if gains is None:
-            gains = self._free_gain_cache[key] = FreeGains.of(rows, self.nx, shape_map)
+            gains = self._free_gain_cache[key] = FreeGains.of(info.rows, info.reached, self.ns,
+                                                             self.nx, shape_map)
         return gains
 
     # -- helpers ------------------------------------------------------------------
@@ -567,7 +569,7 @@ class ShapePlanner:
         elif isinstance(weights, wlib.PhaseSchedule):
             if not weights.is_constant:
                 schedule = weights.validate(self.model, duration)
-                return _Weights(schedule, self._rows(schedule), [], None)
+                return _Weights(schedule, *self._rows(schedule), [], None)
             key = ("W", np.asarray(weights.weights[0], dtype=float).tobytes())
         else:
             W = np.asarray(weights, dtype=float)
@@ -582,13 +584,16 @@ class ShapePlanner:
                        for b, bound in zip(blocks, self.set_bounds))
             if len(self._weights) > 32:
                 self._weights.clear()
-            info = self._weights[key] = _Weights(schedule, self._rows(schedule), blocks, W)
+            info = self._weights[key] = _Weights(schedule, *self._rows(schedule), blocks, W)
             info.bound_gain = gain
         return info
 
     def _rows(self, schedule):
+        """(the shape rows W ever selects, the shape variables W ever gives them to)."""
         used = schedule.union()
-        return [r for r in range(self.ns) if np.any(used[:, r] > 0)]
+        rows = [r for r in range(self.ns) if np.any(used[:, r] > 0)]
+        reached = [i for i in range(self.ns) if np.any(used[i, rows] > 0)]
+        return rows, reached
 
     def second_order_gain(self, W, Wn=None) -> np.ndarray:
         """K2_0 (n_s, n_x), the exact second-order term of the stable inversion of the
@@ -768,7 +773,7 @@ class ShapePlanner:
             Wn = Wdn = Wddn = None
         if check_bounds:
             self._check_request_bounds(desired, t_nodes, A[:, 0], info, Wn, dense, N, duration)
-        free = self._free_gains(info.rows, form)
+        free = self._free_gains(info, form)
         K_init, K2_init, K2_0 = self._initial_gains(form, info, Wn, initial)
         rows, cols = free.rows, free.cols
         theta0 = np.concatenate([K_init[rows, cols], K2_init[rows, cols]])[:free.size]
@@ -783,8 +788,8 @@ class ShapePlanner:
             wq[:-1] += 0.5 * dsn
             wq[1:] += 0.5 * dsn
             acceleration = (desired_qxdd, np.sqrt(wq)[:, None])
-        R = ShapeResidual(self.gamma, self.P_x, self.P_s, base, gain, layout.integration, h,
-                          eval_t, layout.eval_pos, pd, pv0, acceleration)
+        R = ShapeResidual(self.gamma, self.P_x, self.P_s, free, base, gain, layout.integration,
+                          h, eval_t, layout.eval_pos, pd, pv0, acceleration)
         return _Problem(form, desired, N, h, duration, layout, info, terms, K_init, K2_init,
                         K2_0, rows, cols, theta0, pd, eval_t, R, (form, free, layout.key))
 
