@@ -27,7 +27,7 @@ from ballbot_msgs.srv import PlanShapeTrajectory
 
 from ..planning_service import PlanningService, ServiceConfig
 from ..shape_planner import SHAPE_MAPS
-from ..trajectories import straight_line
+from ..trajectories import Spline, straight_line
 
 PACKAGE = "ballbot_planner"
 ARM_NAMES = ["arm_left_1", "arm_left_2", "arm_right_1", "arm_right_2"]
@@ -140,6 +140,9 @@ class ShapePlannerNode(Node):
         one plan, so the first request pays no first-use costs."""
         planner = self.service.planner(model, sample_period)
         planner.plan(straight_line(1.0, 10.0, direction=(1.0,) if planner.nx == 1 else (1.0, 0.0)))
+        # spline requests: scipy.interpolate takes about 0.6 s to import; here, not on the
+        # first such request
+        Spline([0.0, 5.0, 10.0], np.zeros((3, planner.nx)))
 
     def on_plan(self, request, response):
         with self._lock:
