@@ -47,8 +47,8 @@ def graph_run_processes(rate: float = 200.0, lockstep: bool = True,
     """(process name, argv) of the processes a :class:`GraphRun` starts, in start order
     (hw_sim last when it has its own process: it starts time once the others are up).
     ``hw_params``: hw_sim overrides; ``node_params``: {executable: overrides}, typed
-    like the launcher's (undeclared ones are refused). ``record_states``: in lockstep,
-    tick 0 waits for the observer's ground-truth subscription."""
+    like the launcher's (undeclared ones are refused). ``record_states``: tick 0 waits
+    for the observer's ground-truth subscription."""
     description = "sim_arms" if arms else "sim"
     specs, options = graph.describe(description, {
         "rate": repr(float(rate)), "lockstep": "true" if lockstep else "false",
@@ -67,8 +67,8 @@ def graph_run_processes(rate: float = 200.0, lockstep: bool = True,
             extra = {"physics_rate": _physics_rate(rate), "seed": seed,
                      "initial.x": 0.0, "initial.y": 0.0,
                      "use_sim_time": False,      # hw_sim makes the time
-                     **({"lockstep_start_subscribers": ["joint_states", "ground_truth/state"],
-                         "lockstep_start_timeout": 60.0} if lockstep and record_states else {}),
+                     **({"start_subscribers": ["joint_states", "ground_truth/state"],
+                         "start_timeout": 60.0} if record_states else {}),
                      **extra, **(hw_params or {})}
         chosen.append(graph.with_params(spec, extra))
     unknown = sorted(set(node_params) - {s.name for s in chosen})

@@ -28,8 +28,8 @@ def _ns(msg) -> int:
 START_S = 30.0
 LOCKSTEP_SYNC = {n: {"sync_timeout": 2.0} for n in ("state_estimator", "balance_controller")}
 #: hw_sim in lockstep waits at tick 0 for the observer's ground truth subscription too
-START_OBSERVED = {"lockstep": True, "lockstep_start_timeout": START_S,
-                  "lockstep_start_subscribers": ["joint_states", "ground_truth/state"],
+START_OBSERVED = {"lockstep": True, "start_timeout": START_S,
+                  "start_subscribers": ["joint_states", "ground_truth/state"],
                   "initial.legs_down": False, "initial.x": 0.0, "initial.y": 0.0}
 
 

@@ -16,8 +16,9 @@ hw_sim:
     real_time_factor: 1.0        # real-time mode: simulated seconds per wall second
     lockstep: false              # advance tick k once the ball command answering tick k arrived
     lockstep_timeout: 2.0        # wall s to wait for that command, then go on with the last one (reported)
-    lockstep_start_timeout: 5.0  # wall s to wait at tick 0 for a ball_motor_cmd publisher and the start subscribers
-    lockstep_start_subscribers: [joint_states]  # topics that need a subscriber before tick 0 (add ground_truth/state to evaluate from the first tick)
+    start_timeout: 5.0           # wall s time waits at tick 0: for a ball_motor_cmd publisher and the
+                                 # start subscribers, then for the answer to tick 0
+    start_subscribers: [joint_states]  # topics that need a subscriber before tick 0 (add ground_truth/state to evaluate from the first tick)
     friction: true               # ball friction D_c, D_v of the model (eq. 3.6)
     coulomb_smoothing: 0.01      # rad/s, tanh width of the Coulomb sign (numerical, 0 = exact sign)
     diagnostics_period: 1.0      # s between periodic diagnostics (events are published at once)

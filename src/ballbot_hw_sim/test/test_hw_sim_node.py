@@ -69,7 +69,7 @@ class TrivialController:
 def make_sim(ros, **params):
     from ballbot_dynamics.config import node_defaults
     base = {"lockstep": True, "lockstep_timeout": 5.0,
-            "lockstep_start_timeout": 10.0, "initial.legs_down": True, "seed": 7}
+            "start_timeout": 10.0, "initial.legs_down": True, "seed": 7}
     base.update(params)
     undeclared = set(base) - set(node_defaults("ballbot_hw_sim", "hw_sim"))
     assert not undeclared, f"hw_sim declares no {undeclared} (an override would be ignored)"
@@ -206,7 +206,9 @@ def test_watchdog_in_real_time_mode(ros):
     probe = ros.node("probe_wd")
     status = Recorder(probe, String, "hw_sim/status", LATCHED)
     diags = Recorder(probe, DiagnosticArray, "diagnostics")
-    make_sim(ros, lockstep=False, real_time_factor=2.0, **{"initial.legs_down": True})
+    # no controller: time starts after start_timeout, then the watchdog trips
+    make_sim(ros, lockstep=False, real_time_factor=2.0, start_timeout=0.5,
+             **{"initial.legs_down": True})
     ros.wait_for(lambda: status.last is not None and status.last.data == "watchdog", 10.0,
                  "watchdog status")
     ros.wait_for(lambda: any(s.name == "hw_sim: safety" and s.level == DiagnosticStatus.ERROR

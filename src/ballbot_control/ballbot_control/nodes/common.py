@@ -64,6 +64,8 @@ class ControllerNode(BallbotNode):
     input arrives), and the part's events as log lines."""
 
     def __init__(self, name: str, descriptions: dict, validators: dict, dynamic=None, **kwargs):
+        """``dynamic``: parameter name -> function applying a new value (the others are
+        read-only)."""
         super().__init__(name, **kwargs)
         self.p = self.declare_config(PACKAGE, descriptions, validators, dynamic)
         self.period = 1.0 / self.p["control_rate"]

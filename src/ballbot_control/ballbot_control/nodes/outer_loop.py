@@ -21,8 +21,8 @@ from ballbot_common import qos
 from ..arms import ARM_JOINTS
 from ..outer_loop import Reference
 from ..parts import ArmTrajectory, OuterPart
-from .common import (CONTROL_RATE, ControllerNode, non_negative, positive, run, stamp_ns,
-                     state_from_msg, to_stamp)
+from .common import (CONTROL_RATE, ControllerNode, in_range, non_negative, positive, run,
+                     stamp_ns, state_from_msg, to_stamp)
 
 DESCRIPTIONS = {
     "control_rate": "Hz, control rate",
@@ -32,9 +32,9 @@ DESCRIPTIONS = {
     "max_lean_trajectory": "rad, saturation of planned lean plus compensation in trajectory tracking",
     "max_compensation": "rad, saturation of the trajectory-tracking feedback compensation",
     "max_position_error": "m, position error (station) / velocity integral clipped to this",
-    "max_velocity": "m/s, cmd_vel speed limit",
-    "max_accel": "m/s^2, acceleration limit of the velocity reference",
-    "max_jerk": "m/s^3, jerk limit of the velocity reference",
+    "max_velocity": "m/s, cmd_vel speed limit (may be set at run time)",
+    "max_accel": "m/s^2, acceleration limit of the velocity reference (may be set at run time)",
+    "max_jerk": "m/s^3, jerk limit of the velocity reference (may be set at run time)",
     "velocity_gain": "1/s, rate at which the velocity reference approaches cmd_vel",
     "arm_compensation": "with an arms model: lean the body so the arms' static effect on the ball is cancelled",
     "cmd_vel_timeout": "s (simulated) without cmd_vel before the velocity command falls to zero",
@@ -45,9 +45,13 @@ DESCRIPTIONS = {
     "diagnostics_period": "wall s between diagnostics messages",
 }
 VALIDATORS = {"control_rate": CONTROL_RATE, **{k: positive for k in (
-    "max_lean", "max_lean_trajectory", "max_compensation", "max_position_error", "max_velocity",
-    "max_accel", "max_jerk", "velocity_gain", "cmd_vel_timeout", "intent.speed_threshold",
-    "intent.settle_speed", "diagnostics_period")}, "intent.settle_time": non_negative}
+    "max_lean", "max_lean_trajectory", "max_compensation", "max_position_error",
+    "velocity_gain", "cmd_vel_timeout", "intent.speed_threshold",
+    "intent.settle_speed", "diagnostics_period")}, "intent.settle_time": non_negative,
+    "max_velocity": in_range(0.01, 3.0), "max_accel": in_range(0.01, 5.0),
+    "max_jerk": in_range(0.1, 50.0)}
+#: limits a user may change at run time (``ros2 param set``), applied from the next tick
+DYNAMIC_LIMITS = ("max_velocity", "max_accel", "max_jerk")
 
 
 def reference_from_msg(msg: ReferenceTrajectory) -> tuple[Reference, ArmTrajectory | None]:
@@ -65,7 +69,9 @@ def reference_from_msg(msg: ReferenceTrajectory) -> tuple[Reference, ArmTrajecto
 
 class OuterLoopNode(ControllerNode):
     def __init__(self, **kwargs):
-        super().__init__("outer_loop", DESCRIPTIONS, VALIDATORS, **kwargs)
+        dynamic = {name: (lambda v, name=name: setattr(self.outer.loop.lim, name, v))
+                   for name in DYNAMIC_LIMITS}
+        super().__init__("outer_loop", DESCRIPTIONS, VALIDATORS, dynamic=dynamic, **kwargs)
         self.part = self.outer = OuterPart.from_values(self.p)
         self.last_events: list[str] = []
         self.pub = self.create_publisher(BodyAngleCommand, "body_angle_cmd", qos.CONTROL)

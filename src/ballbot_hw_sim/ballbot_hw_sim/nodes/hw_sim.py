@@ -22,9 +22,13 @@ is integrated with them.
   process fell behind) is a *deadline miss*; both are counted in diagnostics.
 * Lockstep: tick k+1 is integrated once the ball command stamped k has arrived, or
   after ``lockstep_timeout`` wall seconds (then with the last command; counted and
-  reported). Before tick 0 it waits (at most ``lockstep_start_timeout``) for a
-  ``ball_motor_cmd`` publisher and a subscriber on each ``lockstep_start_subscribers``
-  topic.
+  reported).
+* The start, in both modes: time stays at tick 0 until the graph is connected: a
+  ``ball_motor_cmd`` publisher and a subscriber on each ``start_subscribers`` topic,
+  then the answer to tick 0's sensors (re-sent every 0.1 s: DDS drops what is sent
+  before a subscription has matched), at most ``start_timeout`` wall seconds. So a
+  graph of separate processes starts in whatever order they come up, and the watchdog
+  does not trip before the controllers could answer.
 
 With hw_sim and the controllers in one process (the real-time layout) the controllers
 answer inside the sensors' publish (``ballbot_common.node``), so every period's
@@ -69,8 +73,8 @@ DESCRIPTIONS = {
     "real_time_factor": "real-time mode: simulated seconds per wall second",
     "lockstep": "true: advance tick k only once the ball command answering tick k arrived (deterministic, as fast as the controllers answer)",
     "lockstep_timeout": "wall s to wait for a tick's ball command before going on with the last one (counted, reported)",
-    "lockstep_start_timeout": "wall s to wait at tick 0 for a ball_motor_cmd publisher and a subscriber on each lockstep_start_subscribers topic",
-    "lockstep_start_subscribers": "lockstep: topics that need a subscriber before tick 0 is published (e.g. ground_truth/state for an evaluation from the first tick)",
+    "start_timeout": "wall s time waits at tick 0 for a ball_motor_cmd publisher, a subscriber on each start_subscribers topic, and the answer to tick 0",
+    "start_subscribers": "topics that need a subscriber before tick 0 is published (e.g. ground_truth/state for an evaluation from the first tick)",
     "clock_rate": "Hz of simulated time at which clock is published (0 = every control period); "
                   "use_sim_time nodes see time advance in these steps",
     "friction": "apply the model's ball friction (Coulomb D_c + viscous D_v, eq. 3.6)",
@@ -121,7 +125,7 @@ VALIDATORS = {
     "model": one_of(*MODELS),
     "physics_rate": lambda v: True if v > 0 and 1_000_000_000 % v == 0 else "must be > 0 and divide 1e9",
     "control_rate": in_range(10.0, 2000.0), "real_time_factor": in_range(0.01, 100.0),
-    "lockstep_timeout": positive, "lockstep_start_timeout": non_negative,
+    "lockstep_timeout": positive, "start_timeout": non_negative,
     "clock_rate": non_negative, "seed": non_negative, "coulomb_smoothing": non_negative,
     "diagnostics_period": positive,
     "yaw.viscous": non_negative, "yaw.coulomb": non_negative, "yaw.smoothing": positive,
@@ -206,7 +210,8 @@ class HwSimNode(BallbotNode):
         self.last_diag_tick = -10**12
         self.last_status = None
         self.pushing = False
-        self.started = False                 # tick 0 published
+        self.started = False                 # time runs (tick 0 answered, or given up)
+        self.tick0_sent: float | None = None  # wall time tick 0 was last sent
         self.in_tick = False                 # publishing a tick: commands arrive inside
         self.created = self.wait_start = self.wall_start = time.monotonic()
         self.sim_start = self.sim.time
@@ -233,6 +238,8 @@ class HwSimNode(BallbotNode):
         k = stamp_ns(msg.header.stamp)
         self.ball_cmd_ns = max(self.ball_cmd_ns, k)
         self.latency.answered(k)
+        if not self.started and not self.in_tick:
+            self._starting(time.monotonic())
         if self.lockstep and not self.in_tick:
             self._run_lockstep()
 
@@ -246,25 +253,34 @@ class HwSimNode(BallbotNode):
         self._count(self.sim.set_arm_torques(list(msg.joint_names), list(msg.effort)))
 
     # -- time ---------------------------------------------------------------------------
-    def _ready_to_start(self, now: float) -> bool:
-        if not self.lockstep or now - self.created >= self.p["lockstep_start_timeout"]:
-            return True
-        topics = ["ball_motor_cmd"]
-        if self.count_publishers(topics[0]) == 0:
+    def _connected(self) -> bool:
+        """A ball_motor_cmd publisher and every start_subscribers topic subscribed."""
+        if self.count_publishers("ball_motor_cmd") == 0:
             return False
-        return all(self.count_subscribers(t) > 0 for t in self.p["lockstep_start_subscribers"])
+        return all(self.count_subscribers(t) > 0 for t in self.p["start_subscribers"])
 
-    def _start(self) -> None:
-        self.started = True
-        self.rt_anchor = (time.monotonic(), self.sim.control_tick)
-        self.wait_start = time.monotonic()
-        self._publish_tick()
+    def _starting(self, now: float) -> None:
+        """Tick 0 (module doc): published once connected, re-sent until answered."""
+        late = now - self.created >= self.p["start_timeout"]
+        if self.tick0_sent is None:
+            if late or self._connected():
+                self._publish_tick()
+                self.tick0_sent = now
+        elif now - self.tick0_sent >= 0.1 and self.ball_cmd_ns < 0:
+            self._publish_tick()
+            self.tick0_sent = now
+        if self.tick0_sent is not None and (self.ball_cmd_ns >= 0 or late):
+            if self.ball_cmd_ns < 0:
+                self.window["warn"].append(f"no answer to tick 0 within {self.p['start_timeout']} "
+                                           "s; time runs anyway")
+            self.started = True
+            self.rt_anchor = (now, self.sim.control_tick)
+            self.wait_start = now
 
     def _on_timer(self) -> None:
         now = time.monotonic()
         if not self.started:
-            if self._ready_to_start(now):
-                self._start()
+            self._starting(now)
             return
         if self.lockstep:
             self._run_lockstep()
