@@ -423,13 +423,68 @@ def plot_currents(data, out, plt, modes, pushes) -> Path:
                             ["ball_motor_cmd"], plt)
 
 
-def make_plots(bag: str | Path, out_dir: str | Path) -> list[Path]:
-    """Write the figures of a bag into out_dir; returns their paths (BagError on a bad bag)."""
+def log_data(log) -> BagData:
+    """A closed-loop run (``closed_loop.Log``) as the messages a bag of the same run
+    would hold (ground truth, estimate, lean command, currents, mode, the push), so every
+    figure draws it as it draws a bag."""
+    from ballbot_msgs.msg import BallbotState, BallMotorCommand, BodyAngleCommand
+    from geometry_msgs.msg import WrenchStamped
+    from nav_msgs.msg import Odometry
+    from std_msgs.msg import String
+
+    data = BagData(Path("closed_loop"), 0, {})
+    ns = [int(round(t * 1e9)) for t in log.t]
+
+    def put(topic, kind, msgs):
+        data.topics["/" + topic] = kind
+        data.series["/" + topic] = list(zip(ns, msgs))
+
+    def odom(i, key, src):
+        o = Odometry()
+        o.pose.pose.position.x, o.pose.pose.position.y = float(src["x"][i]), float(src["y"][i])
+        yaw = float(src[key][i])
+        o.pose.pose.orientation.z, o.pose.pose.orientation.w = math.sin(yaw / 2), math.cos(yaw / 2)
+        c, sn = math.cos(yaw), math.sin(yaw)
+        vx, vy = float(src["vx"][i]), float(src["vy"][i])
+        o.twist.twist.linear.x, o.twist.twist.linear.y = c * vx + sn * vy, -sn * vx + c * vy
+        return o
+
+    def state(i):
+        m = BallbotState()
+        e = log.estimate
+        m.x, m.y, m.vx, m.vy = (float(e[k][i]) for k in ("x", "y", "vx", "vy"))
+        m.roll, m.pitch, m.yaw = float(e["roll"][i]), float(e["pitch"][i]), float(e["yaw"][i])
+        m.mode = log.mode[i]
+        return m
+
+    idx = range(len(ns))
+    put("ground_truth/odom", "nav_msgs/msg/Odometry", [odom(i, "heading", log.truth) for i in idx])
+    put("odom", "nav_msgs/msg/Odometry", [odom(i, "yaw", log.estimate) for i in idx])
+    put("ballbot_state", "ballbot_msgs/msg/BallbotState", [state(i) for i in idx])
+    put("body_angle_cmd", "ballbot_msgs/msg/BodyAngleCommand",
+        [BodyAngleCommand(roll=float(r), pitch=float(p)) for r, p in log.lean_command])
+    put("ball_motor_cmd", "ballbot_msgs/msg/BallMotorCommand",
+        [BallMotorCommand(currents=[float(c) for c in row]) for row in log.currents])
+    put("mode", "std_msgs/msg/String", [String(data=m) for m in log.mode])
+    pushes = []
+    for fx, fy in log.push:
+        w = WrenchStamped()
+        w.wrench.force.x, w.wrench.force.y = float(fx), float(fy)
+        pushes.append(w)
+    put("hw_sim/disturbance", "geometry_msgs/msg/WrenchStamped", pushes)
+    data.clock_recv = np.asarray(ns, dtype=np.float64)
+    data.clock_val = np.asarray(log.t, dtype=np.float64)
+    return data
+
+
+def make_plots(bag, out_dir: str | Path) -> list[Path]:
+    """Write the figures of a bag (a path), or of a closed-loop ``Log``, into out_dir;
+    returns their paths (BagError on a bad bag)."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    data = load(bag)
+    data = load(bag) if isinstance(bag, (str, Path)) else log_data(bag)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     modes, pushes = mode_changes(data), disturbances(data)

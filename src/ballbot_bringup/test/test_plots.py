@@ -176,3 +176,17 @@ def test_cli_and_missing_bag(tmp_path):
     assert not (tmp_path / "out2").exists()
     with pytest.raises(BagError):
         plots.make_plots(tmp_path / "nope", tmp_path / "out3")
+
+
+def test_a_closed_loop_run_draws_like_a_bag(tmp_path):
+    """closed_loop.simulate's Log goes through the same figures (ground truth, estimate,
+    lean command, currents, modes, the push)."""
+    from ballbot_bringup.closed_loop import Push, simulate
+    log = simulate(1.5, events=[(0.5, Push(40.0, 0.0, 0.2))])
+    data = plots.log_data(log)
+    assert len(data.get("ground_truth/odom")) == len(log.t)
+    assert [m for _, m in plots.mode_changes(data)] == ["rest", "balance"]
+    pushes = plots.disturbances(data)
+    assert len(pushes) == 1 and abs(pushes[0][0] - 0.5) < 0.01
+    paths = plots.make_plots(log, tmp_path)
+    assert [p.name for p in paths] == list(plots.FIGURES) and all(p.stat().st_size > 10_000 for p in paths)
