@@ -8,8 +8,9 @@ filling the wait set, the rmw wait), which every message of a node pays once. Th
 message per call is published to the node's own subscription and taken, so the figure
 includes a take and a callback. Both in one process, on this machine's cores.
 
-The same message delivered in-process (``ballbot_common.intra_process``, what composed
-nodes use: ``compose:=true``/``all``) is timed the same way; and, for comparison, the
+The same message delivered in-process between two ``BallbotNode``s of one process
+(``ballbot_common.node``, what the composed layouts use) is timed per ``publish()``
+(the subscriber's callback runs inside it); and, for comparison, the
 cost of a message between two processes (a subscriber process started from this file
 with ``--subscriber``, a LeanExecutor; 500 messages/s, one at a time): the publisher's
 wall time per ``publish()`` and the subscriber's CPU time per message received.
@@ -76,32 +77,28 @@ def _intra_process(n: int) -> dict:
     import rclpy
     from std_msgs.msg import Int32
 
-    from ballbot_common import intra_process
-    from ballbot_common.executor import LeanExecutor
+    from ballbot_common.node import BallbotNode
 
     context = rclpy.Context()
     rclpy.init(context=context)
-    intra_process.enable(context)
     try:
-        a = rclpy.create_node("bench_intra_pub", context=context, start_parameter_services=False)
-        b = rclpy.create_node("bench_intra_sub", context=context, start_parameter_services=False)
-        intra_process.attach(a)
-        intra_process.attach(b)
+        a = BallbotNode("bench_intra_pub", context=context, start_parameter_services=False)
+        b = BallbotNode("bench_intra_sub", context=context, start_parameter_services=False)
         got = []
         b.create_subscription(Int32, "bench_intra", got.append, 10)
         pub = a.create_publisher(Int32, "bench_intra", 10)
-        ex = LeanExecutor(context=context)
-        ex.add_node(a)
-        ex.add_node(b)
-        busy = _per_call_us(ex, n, lambda: pub.publish(Int32(data=1)))
-        ex.shutdown()
+        msg = Int32(data=1)
+        t0 = time.perf_counter()
+        for _ in range(n):
+            pub.publish(msg)
+        busy = (time.perf_counter() - t0) / n * 1e6
         a.destroy_node()
         b.destroy_node()
     finally:
         rclpy.try_shutdown(context=context)
-    return {"metric": "executor.lean.intra_process_message_us", "value": busy, "unit": "us",
+    return {"metric": "node.in_process_message_us", "value": busy, "unit": "us",
             "target": None, "better": "lower",
-            "note": f"publish to a node of the same process + spin_once(0) delivering it in-process ({len(got)} delivered)"}
+            "note": f"publish() to a node of the same process, delivered inside it ({len(got)} delivered)"}
 
 
 TOPIC = "bench_cross_process"

@@ -24,7 +24,8 @@ quantization removed (1e-9 rad instead of 16384 counts/rev: the continuous case'
 torque rate is otherwise set by the quantization noise through the estimator). The primary figure (thesis comparison) is thesis map,
 frictionless.
 
-4.3 experiments, node graph in lockstep: hw_sim + state_estimator + balance_controller +
+4.3 experiments: in the one-process closed loop by default (--graph LAYOUT: the node graph in
+lockstep): hw_sim + state_estimator + balance_controller +
 outer_loop + yaw_controller + leg_controller (+ arm_controller) via
 ``ballbot_bringup.graph_run.GraphRun``, with shape_planner (``planner=True``) in the same
 ProcessGroup. The robot starts balancing (legs up), set_mode navigate, then
@@ -216,7 +217,18 @@ def plan_request(model, times, waypoints, kind="nonic", weights=(), switch_times
     return req
 
 
-class Experiment:
+#: the 4.3 runs: in the one-process closed loop (default), or --graph LAYOUT through processes
+BACKEND = {"graph": None}
+
+
+def Experiment(name, model="ballbot_3d_arms", settle=3.0):
+    """The experiment's run: closed loop unless ``--graph`` asked for the node graph."""
+    if BACKEND["graph"] is None:
+        return ClosedLoopExperiment(name, model, settle)
+    return GraphExperiment(name, model, settle)
+
+
+class GraphExperiment:
     """One graph run: GraphRun + shape_planner, plan on request, record, measure."""
 
     def __init__(self, name, model="ballbot_3d_arms", settle=3.0):
@@ -229,7 +241,7 @@ class Experiment:
         # controllers, the watchdog fires and the robot falls (seen with the default 0.5 s)
         self.g = GraphRun(rate=RATE, lockstep=True, model=model, legs_down=False, arms=arms,
                           log_dir=OUT / "logs" / name, hw_params={"lockstep_timeout": 60.0},
-                          planner=True,
+                          planner=True, compose=BACKEND["graph"],
                           node_params={"shape_planner": {"preload_models": [model]}})
         from ballbot_msgs.msg import BodyAngleCommand, ReferenceTrajectory
         from ballbot_msgs.srv import PlanShapeTrajectory
@@ -395,6 +407,66 @@ class Experiment:
         fig.savefig(OUT / f"{self.name}.png", dpi=90)
         plt.close(fig)
 
+
+
+class ClosedLoopExperiment(GraphExperiment):
+    """The same run in the one-process closed loop (``closed_loop.ClosedLoopRun``, noise
+    and friction on): the plan request served in-process by the shape planner's request
+    handling (``PlanningService``, what the node calls), its reference tracked through
+    the control stack (navigate mode, planned arms to the arm controller)."""
+
+    def __init__(self, name, model="ballbot_3d_arms", settle=3.0):
+        from ballbot_bringup.closed_loop import ClosedLoopRun
+        from ballbot_planner.planning_service import PlanningService
+
+        self.name, self.model, self.settle = name, model, settle
+        self.g = ClosedLoopRun(rate=RATE, model=model, legs_down=False)
+        self.service = PlanningService()
+        self.ref_msgs = []
+
+    def close(self):
+        pass
+
+    def start(self, t_balance=2.0):
+        g = self.g
+        g.wait_started()
+        g.advance(t_balance)
+        ok, msg = g.set_mode("navigate")
+        if not ok:
+            raise RuntimeError(f"set_mode navigate refused: {msg}")
+        g.advance(g.now() + 0.5)
+        s = g.loop.stack.estimator.core.state
+        return np.array([s.x, s.y])
+
+    def plan(self, times, waypoints, kind="nonic", weights=(), switch_times=(), phase_weights=(),
+             constraint=None):
+        from ballbot_control.nodes.outer_loop import reference_from_msg
+        from ballbot_planner.nodes.shape_planner import reference_message
+        req = plan_request(self.model, times, waypoints, kind, weights, switch_times,
+                           phase_weights, constraint)
+        w0 = time.monotonic()
+        plan, error = self.service.handle(req)
+        if plan is None:
+            raise RuntimeError(f"plan refused: {error}")
+        msg = reference_message(plan, "odom")
+        wall = time.monotonic() - w0
+        ref, arms = reference_from_msg(msg)
+        self.g.loop.stack.follow(ref, 0, arms)
+        self.t0 = self.g.now() + DT          # the next tick starts the reference
+        pts = msg.points
+        f = lambda name: np.array([list(getattr(p, name)) for p in pts], float)
+        self.ref = {"t": ref.t, "position": ref.position, "velocity": ref.velocity,
+                    "acceleration": ref.acceleration, "body": ref.body_angles, "arms": f("arm_angles")}
+        return {"planner_message": plan.message, "planner_sse_m2": float(plan.sse),
+                "planner_solve_time_s": float(plan.solve_time), "plan_call_wall_s": wall,
+                "reference_start_s": self.t0,
+                "reference_peak_velocity_mps": float(np.linalg.norm(ref.velocity, axis=1).max()),
+                "reference_peak_acceleration_mps2": float(np.linalg.norm(ref.acceleration, axis=1).max())}
+
+    @property
+    def cmds(self):
+        rec = self.g.loop.rec
+        return [(t, r, p) for t, (r, p) in zip(rec.t, rec.lean)]
 
 def _experiment(name, model, body, title_fn, settle=3.0):
     ex = Experiment(name, model, settle)
@@ -606,7 +678,10 @@ def main(argv=None) -> int:
     ap.add_argument("--plan-only", action="store_true",
                     help="only the 4.3 experiments' plan requests, through a shape_planner node "
                          "(no graph): solve and call times, into the entry 'planning_only'")
+    ap.add_argument("--graph", metavar="LAYOUT", choices=("all", "true", "false"),
+                    help="run 4.3 through the node graph (processes, lockstep) in this layout")
     args = ap.parse_args(argv)
+    BACKEND["graph"] = args.graph
     names = args.only or list(EXPERIMENTS)
     bad = [n for n in names if n not in EXPERIMENTS]
     if bad:

@@ -142,7 +142,6 @@ def _ros_lockstep(model: str, seconds: float) -> tuple[float, str]:
 
         ctrl.create_subscription(BallbotState, "ground_truth/state", on_state, 10)
         params = {"model": model, "lockstep": True,
-                  "lockstep_topics": ["ball_motor_cmd"] + (["arm_cmd"] if has_arms else []),
                   "lockstep_timeout": 2.0, "initial.legs_down": False, "initial.pitch": 0.01}
         sim = HwSimNode(context=context,
                         parameter_overrides=[Parameter(k, value=v) for k, v in params.items()])
