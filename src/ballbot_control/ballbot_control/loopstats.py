@@ -1,8 +1,7 @@
 """Loop-rate, overrun and fault bookkeeping for the diagnostics of every node (ROS-free).
 
 ``tick(stamp_ns, compute_s)`` once per control step with the stamp of the input it
-answers and the wall time the computation took (then ``after_tick()``, if set, is
-called: the node's diagnostics publish there when due). Counted:
+answers and the wall time the computation took. Counted:
 
 * missed periods: stamp gaps larger than one control period (an input tick that the
   node never answered: in real-time mode a late loop, in lockstep none);
@@ -41,7 +40,6 @@ class LoopStats:
         self._rate_t0 = time.monotonic()
         self._rate_n = 0
         self._rate_stamp0: int | None = None
-        self.after_tick = None                      # callable, or None
 
     def tick(self, stamp_ns: int, compute_s: float, wall: float | None = None) -> None:
         wall = time.monotonic() if wall is None else wall
@@ -63,8 +61,6 @@ class LoopStats:
             self.overruns += 1
         if self._rate_stamp0 is None:
             self._rate_stamp0 = stamp_ns
-        if self.after_tick is not None:
-            self.after_tick()
 
     def set_fault(self, key: str, text: str | None) -> None:
         """Raise (text) or clear (None) a named fault."""

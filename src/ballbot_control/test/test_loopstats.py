@@ -39,12 +39,3 @@ def test_jitter_p99_is_over_the_last_window_of_intervals():
 def test_summary_without_steps_reports_no_percentiles():
     out = LoopStats(P).summary()
     assert out["steps"] == 0 and "jitter_p99_ms" not in out and "compute_mean_ms" not in out
-
-
-def test_after_tick_is_called_after_each_step():
-    s = LoopStats(P)
-    seen = []
-    s.after_tick = lambda: seen.append(s.steps)
-    s.tick(0, 0.0)
-    s.tick(P_NS, 0.0)
-    assert seen == [1, 2]

@@ -304,18 +304,17 @@ class HwSimNode(BallbotNode):
         t_end = time.monotonic() + LOCKSTEP_SLICE
         while True:
             now = time.monotonic()
-            if self.ball_cmd_ns >= self.sim.stamp_ns:
-                pass
-            elif now - self.wait_start > self.p["lockstep_timeout"]:
-                self.counts["lockstep_timeouts"] += 1
-                self.window["warn"].append(
-                    f"lockstep: no ball_motor_cmd for tick {self.sim.control_tick} within "
-                    f"{self.p['lockstep_timeout']} s; went on")
-            else:
+            answered = self.ball_cmd_ns >= self.sim.stamp_ns
+            if not answered and now - self.wait_start <= self.p["lockstep_timeout"]:
                 return                       # waiting: the command's arrival calls again
             if now > t_end:
                 self.kick.trigger()          # go on after the executor's other work
                 return
+            if not answered:
+                self.counts["lockstep_timeouts"] += 1
+                self.window["warn"].append(
+                    f"lockstep: no ball_motor_cmd for tick {self.sim.control_tick} within "
+                    f"{self.p['lockstep_timeout']} s; went on")
             self._advance()
 
     def _advance(self) -> None:
