@@ -300,6 +300,40 @@ def intent(rate=200.0, soft=20.0, hard=80.0):
     return out
 
 
+#: the figures compared between the closed loop and a graph run (path in the scenario's result)
+COMPARED = {
+    "balance": ["max_abs_pitch_deg", "max_abs_roll_deg", "max_ball_distance_mm"],
+    "push": ["push_50N.peak_lean_deg", "push_50N.time_back_within_5cm_s", "largest_survived_push_N"],
+    "velocity": ["x.max_error_after_2s_percent", "y.max_error_after_2s_percent",
+                 "stop.max_error_after_2s_percent"],
+    "yaw": ["time_to_within_2deg_s", "max_ball_distance_m"],
+    "transitions": ["adjust_on.largest_transient_deg", "adjust_off.largest_transient_deg"],
+    "arms": ["max_tracking_error_deg", "max_ball_distance_m"],
+    "intent": ["soft.ball_moved_m", "hard.station_moved_m"],
+}
+
+
+def _figure(result: dict, path: str):
+    for key in path.split("."):
+        result = result.get(key, {}) if isinstance(result, dict) else {}
+    return result if isinstance(result, (int, float)) else None
+
+
+def compare(results: dict, rate: int, suffix: str) -> dict:
+    """closed-loop figure / graph figure for each COMPARED figure present in both."""
+    out = {}
+    for name, paths in COMPARED.items():
+        cl, gr = results.get(f"{name}@{rate}Hz"), results.get(f"{name}@{rate}Hz{suffix}")
+        if not cl or not gr:
+            continue
+        for path in paths:
+            a, b = _figure(cl, path), _figure(gr, path)
+            if a is not None and b is not None:
+                out[f"{name}.{path}"] = {"closed_loop": a, "graph": b,
+                                         "ratio": a / b if b else (1.0 if a == 0 else None)}
+    return out
+
+
 SCENARIOS = {"balance": balance, "push": push, "velocity": velocity, "yaw": yaw,
              "transitions": transitions, "arms": arms, "intent": intent}
 
@@ -313,8 +347,21 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="shorter runs (balance 10 s, 2 cycles)")
     ap.add_argument("--graph", metavar="LAYOUT", choices=("all", "true", "false"),
                     help="run through the node graph (processes, lockstep) in this layout")
+    ap.add_argument("--compare", metavar="SUFFIX",
+                    help="only compare the stored closed-loop figures with those of key suffix "
+                         "SUFFIX (e.g. .graph_false) and store the ratios")
     args = ap.parse_args(argv)
     DRIVER["graph"] = args.graph
+    out = ROOT / "bench" / "results" / "control_scenarios.json"
+    if args.compare:
+        stored = json.loads(out.read_text())
+        ratios = compare(stored, int(args.rate), args.compare)
+        stored[f"comparison{args.compare}"] = ratios
+        out.write_text(json.dumps(stored, indent=2, default=float) + "\n")
+        for k, v in ratios.items():
+            print(f"{k}: closed loop {v['closed_loop']:.4g}, graph {v['graph']:.4g}, "
+                  f"ratio {v['ratio']:.3f}" if v["ratio"] is not None else f"{k}: {v}")
+        return 0
     names = args.scenarios or list(SCENARIOS)
     unknown = [n for n in names if n not in SCENARIOS]
     if unknown:
@@ -333,7 +380,6 @@ def main(argv=None) -> int:
             results[name] = {"error": f"{type(exc).__name__}: {exc}"}
         results[name]["wall_s"] = round(time.monotonic() - t0, 1)
         print(f"== {name}: {json.dumps(results[name], default=float)}", flush=True)
-    out = ROOT / "bench" / "results" / "control_scenarios.json"
     out.parent.mkdir(parents=True, exist_ok=True)
     previous = json.loads(out.read_text()) if out.exists() else {}
     suffix = f".graph_{args.graph}" if args.graph else ""

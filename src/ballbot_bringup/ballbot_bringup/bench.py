@@ -1,4 +1,4 @@
-"""Runner of ``./ballbot bench``: bench/NAME.py -> bench/results/NAME.json (CONTRACT 6).
+"""Runner of ``./ballbot bench``: bench/NAME.py -> bench/results/NAME.json.
 
 Each benchmark module defines ``run(quick: bool = False) -> list[dict]`` returning
 records with ``metric, value, unit, target, better`` (and optionally ``note``); the

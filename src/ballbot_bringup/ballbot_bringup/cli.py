@@ -1,4 +1,4 @@
-"""The ``./ballbot`` command line (CONTRACT.md section 1).
+"""The ``./ballbot`` command line (README, "The ./ballbot command").
 
 ``./ballbot setup`` is handled before this module runs (tools/workspace.py, system
 Python); every other subcommand runs here, inside the project's ROS environment.

@@ -26,7 +26,7 @@ def test_planes_follow_the_model_sign_conventions():
     planes = lqr.plane_models("ballbot_3d")
     for p in planes.values():
         assert p.a > 0                      # gravity: the body falls
-        assert p.k_acc == pytest.approx(8.4, rel=0.05)   # ~13.4 deg per 2 m/s^2 (THESIS_NOTES)
+        assert p.k_acc == pytest.approx(8.4, rel=0.05)   # ~13.4 deg per 2 m/s^2 (thesis 4.2.6)
     # I_xx (roll) differs from I_yy (pitch): the planes are designed separately
     assert planes["x"].a != planes["y"].a
 

@@ -32,7 +32,7 @@ rates (a = body y for pair x, a = -body x for pair y) are
 
 i.e. w = J(phi) thd + J_phi(phi) phd, and the generalized forces are
 Q_theta = J^T tau, Q_phi = J_phi^T tau. ``drive_jacobian`` is J, the body-angle
-dependent Jacobian of eq. 3.7. The Models' u is Q_theta (CONTRACT: u = generalized forces,
+dependent Jacobian of eq. 3.7. The Models' u is Q_theta (the public API: u = generalized forces,
 body rows unactuated), so compose u = J^T tau_motor. The body-row reaction J_phi^T tau
 is second order in the body angles (|J_phi| <= 0.5 phi^2 for the y pair and
 |phi_x phi_y| for the x pair: under 0.5 % of the motor torque for angles below 0.1 rad)
