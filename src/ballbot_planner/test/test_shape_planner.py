@@ -1,5 +1,5 @@
 """The shape trajectory planner (4.2) on the four models (thesis and second-order shape
-maps, the compiled fast path against a fine-grid simulation), and the collocation
+maps, the residual's node prediction against a fine-grid simulation), and the collocation
 baseline."""
 import numpy as np
 import pytest
@@ -138,7 +138,7 @@ def _reference_positions(p, plan, desired, dt=0.001):
 @pytest.mark.parametrize("name,duration", [("planar_ballbot", 10.0), ("ballbot_3d", 10.0),
                                            ("ballbot_3d", 3.0), ("ballbot_3d_arms", 10.0)])
 def test_fast_path_prediction_equals_a_fine_grid_simulation(name, duration, form):
-    """The fast path evaluates Gamma only at the integration nodes (0.1 s apart for 10 s)
+    """The residual evaluates Gamma only at the integration nodes (0.1 s apart for 10 s)
     and integrates to 4th order; a 1 ms simulation of the model driven by the planned
     shape agrees within 1e-5 m at the evaluation instants (and so does the plan's own
     sample-grid output)."""
@@ -159,20 +159,54 @@ def test_fast_path_prediction_equals_a_fine_grid_simulation(name, duration, form
         assert plan.node_index.size > plan.eval_index.size   # refined integration nodes
 
 
-def test_compiled_jacobian_matches_finite_differences():
+def _wave(duration=10.0):
+    t = np.linspace(0.0, duration, 501)
+    wave = 0.6 * np.sin(2 * np.pi * 0.4 * t) * np.sin(np.pi * t / duration) ** 2
+    return ArmConstraint(["arm_left_1"], t, wave[:, None])
+
+
+def _jacobian_cases(p):
+    right = wl.from_sets(p.model, {"arm_right": 1.0})
+    left = wl.from_sets(p.model, {"arm_left": 1.0})
+    return {
+        "fifty_fifty": dict(desired=line(p), weights=fifty_fifty(p)),
+        "two_phases": dict(desired=Nonic(10.0, [0.0, 0.0], [0.0, 0.8]),
+                           weights=wl.PhaseSchedule([right, left], [5.0], blend_time=0.5)),
+        "arm_constraint": dict(desired=Nonic(10.0, [0.0, 0.0], [0.0, 0.0]),
+                               arm_constraint=_wave()),
+        "acceleration_objective": dict(desired=line(p), weights=fifty_fifty(p),
+                                       objective="acceleration", shape_map="thesis"),
+    }
+
+
+@pytest.mark.parametrize("case", ["fifty_fifty", "two_phases", "arm_constraint",
+                                  "acceleration_objective"])
+def test_residual_jacobian_matches_finite_differences(case):
+    """The chain rule (compiled d Gamma / d z times the numpy shape map) is the derivative
+    of the residual, for constant and per-phase weights and with an arm constraint."""
     p = planner("ballbot_3d_arms")
-    plan = p.plan(line(p), weights=fifty_fifty(p))
-    (R,) = [R for key, R in p._residuals.items() if key[0] == "second_order"
-            and R.npar == 24 and R.Nn == plan.node_index.size]
-    theta = np.concatenate([plan.K[R.rows, R.cols], plan.K2[R.rows, R.cols]])
-    J = R(theta, True)["dpos"].copy()                      # (Ne, np, nx) = d position
-    base = R(theta, False)["res"].copy()
-    for i in (0, 5, 12, 23):
+    R, theta0 = p.residual(**_jacobian_cases(p)[case])
+    plan_like = R.evaluate(theta0, True)
+    theta = theta0 * 1.05          # off the initial guess: a generic point
+    ev = R.evaluate(theta, True)
+    acceleration = R.acceleration is not None
+
+    def residual(th):
+        e = R.evaluate(th, False)
+        if not acceleration:
+            return e.residual.ravel()
+        return R._acceleration_residual(R.shape(th), R.gamma.value(R.shape(th)))
+
+    base = residual(theta)
+    assert np.allclose(ev.jacobian.T @ base, ev.g) and np.allclose(ev.H, ev.jacobian.T @ ev.jacobian)
+    assert plan_like.sse == pytest.approx(R.evaluate(theta0, False).sse, rel=1e-12)
+    for i in np.linspace(0, theta.size - 1, 5).astype(int):
         eps = 1e-6 * max(1e-3, abs(theta[i]))
         th = theta.copy()
         th[i] += eps
-        fd = -(R(th, False)["res"] - base) / eps
-        assert np.allclose(fd, J[:, i, :], rtol=1e-4, atol=1e-6 * np.max(np.abs(J[:, i, :])))
+        fd = (residual(th) - base) / eps
+        col = ev.jacobian[:, i]
+        assert np.allclose(fd, col, rtol=1e-4, atol=1e-5 * np.max(np.abs(col)))
 
 
 def test_lm_finds_the_optimal_gain_planar():
@@ -285,3 +319,39 @@ def test_collocation_baseline_reaches_tolerance_cart_pole():
     plan = p.plan(line(p))
     # the same evaluation instants: shape planner's SSE grid equals the collocation nodes
     assert np.allclose(plan.t[plan.eval_index], res.t)
+
+
+def test_planner_and_service_defaults_come_from_the_yaml(monkeypatch):
+    """No default is written in Python: a changed configuration reaches the library planner,
+    its bounds and the service config."""
+    from ballbot_planner import planning_service, shape_planner
+
+    config = shape_planner.planner_config()
+    changed = dict(config, default_sample_period=0.02, sse_period=0.2, sse_tolerance=5e-4,
+                   max_iterations=7, function_tolerance=1e-7, shape_map="thesis",
+                   integration_intervals=40, acceleration_bound_body=1.5,
+                   acceleration_bound_arm=0.05, switch_acceleration_tolerance=0.001)
+    monkeypatch.setattr(shape_planner, "planner_config", lambda: dict(changed))
+    monkeypatch.setattr(planning_service, "planner_config", lambda: dict(changed))
+    p = ShapePlanner(load_model("cart_pole"))
+    assert (p.sample_period, p.sse_period, p.tolerance, p.max_iterations, p.function_tolerance,
+            p.shape_map, p.integration_intervals) == (0.02, 0.2, 5e-4, 7, 1e-7, "thesis", 40)
+    assert (p.bounds.body, p.bounds.arm, p.bounds.switch) == (1.5, 0.05, 0.001)
+    service = planning_service.ServiceConfig.from_values()
+    assert service.default_sample_period == 0.02 and service.shape_map == "thesis"
+    assert service.integration_intervals == 40
+    # the service's planner takes every planning parameter from its config
+    sp = planning_service.PlanningService().planner("cart_pole", 0.02)
+    assert (sp.tolerance, sp.integration_intervals, sp.bounds.arm) == (5e-4, 40, 0.05)
+    assert CollocationPlanner(load_model("cart_pole"), 1.0, intervals=10).tolerance == 5e-4
+
+
+def test_without_a_compiler_the_plan_is_the_same():
+    """native=False evaluates Gamma in CasADi's virtual machine: slower, identical plan."""
+    p = planner("planar_ballbot")
+    vm = ShapePlanner(p.model, native=False)
+    assert p.gamma.native and not vm.gamma.native
+    d = line(p, duration=7.31)
+    a, b = p.plan(d), vm.plan(d)
+    assert b.sse == pytest.approx(a.sse, rel=1e-9) and np.allclose(b.K2, a.K2, rtol=1e-9)
+    assert np.allclose(b.position, a.position, atol=1e-12)

@@ -43,6 +43,7 @@ from ..learn_repeat import LearnedPath, LearnRepeat, PathFileError
 from ..planning_service import PlanningService, ServiceConfig
 from ..reference import ReferenceArrays
 from ..shape_planner import SHAPE_MAPS
+from ..trajectories import Spline, straight_line
 
 PACKAGE = "ballbot_planner"
 
@@ -60,10 +61,10 @@ DESCRIPTIONS = {
     "weight_blend_time": "s, duration of the smooth blend between per-phase weight matrices (0: switch)",
     "shape_map": "second_order: q_s = W (K a + K2 a'') (default, SSE <= 1e-3 m^2 on all models); "
                  "thesis: q_s = W K a (4.33)",
-    "compile_new_layouts": "compile a residual Function for each new duration (gcc latency) "
-                           "instead of using the per-node compiled one",
+    "integration_intervals": "minimum number of intervals of the 4th-order integration of the "
+                             "predicted motion",
     "default_frame": "frame of the published reference trajectory when the request has none",
-    "preload_models": "ballbot_dynamics models whose planners are built at start-up",
+    "preload_models": "ballbot_dynamics models whose planners are built (and run once) at start-up",
     "learn.record_spacing": "m, learn mode: the learned path takes a point each time the ball has moved this far",
     "repeat.model": "ballbot_dynamics model the repeat of the learned path is planned for",
     "repeat.speed": "m/s, cruise speed of the repeat",
@@ -89,7 +90,7 @@ VALIDATORS = {
     "sse_period": _positive, "sse_tolerance": _non_negative, "function_tolerance": _non_negative,
     "max_iterations": _non_negative, "acceleration_bound_body": _positive,
     "acceleration_bound_arm": _positive, "switch_acceleration_tolerance": _non_negative,
-    "weight_blend_time": _non_negative,
+    "weight_blend_time": _non_negative, "integration_intervals": _positive,
     "shape_map": lambda v: v in SHAPE_MAPS or f"must be one of {list(SHAPE_MAPS)}",
     "preload_models": lambda v: all(m in MODEL_NAMES for m in v) or f"models must be in {list(MODEL_NAMES)}",
     "learn.record_spacing": _positive, "repeat.speed": _positive, "repeat.accel": _positive,
@@ -127,16 +128,13 @@ def reference_message(plan, frame_id: str, stamp=None) -> ReferenceTrajectory:
         msg.header.stamp = stamp
     msg.policy.id = -1
     msg.has_arms = ref.has_arms
-    points = []
-    for i in range(len(ref.t)):
-        p = ReferencePoint()
-        p.time_from_start = _duration(float(ref.t[i]))
-        p.position, p.velocity, p.acceleration = ref.position[i], ref.velocity[i], ref.acceleration[i]
-        p.body_angles, p.body_rates = ref.body_angles[i], ref.body_rates[i]
-        p.body_accels = ref.body_accels[i]
-        p.arm_angles, p.arm_rates = ref.arm_angles[i], ref.arm_rates[i]
-        points.append(p)
-    msg.points = points
+    # one constructor call per point (cheaper than filling a default point field by field)
+    msg.points = [ReferencePoint(time_from_start=_duration(t), position=ref.position[i],
+                                 velocity=ref.velocity[i], acceleration=ref.acceleration[i],
+                                 body_angles=ref.body_angles[i], body_rates=ref.body_rates[i],
+                                 body_accels=ref.body_accels[i], arm_angles=ref.arm_angles[i],
+                                 arm_rates=ref.arm_rates[i])
+                  for i, t in enumerate(ref.t.tolist())]
     return msg
 
 
@@ -145,13 +143,10 @@ class ShapePlannerNode(BallbotNode):
         super().__init__("shape_planner", **kwargs)
         values = declare_from_config(self, PACKAGE, DESCRIPTIONS, VALIDATORS)
         self.default_frame = values["default_frame"]
-        config = ServiceConfig(**{k: values[k] for k in ServiceConfig.__dataclass_fields__})
+        config = ServiceConfig.from_values(values)
         self.service = PlanningService(config)
         for name in values["preload_models"]:
-            self.service.planner(name, config.default_sample_period).prepare([10.0])
-            # the per-node Function other durations use (compiled once, cached on disk)
-            self.service.planner(name, config.default_sample_period).prepare(
-                [], node_functions=True)
+            self._preload(name, config.default_sample_period)
         self._lock = threading.Lock()
         self._last = ("no request yet", DiagnosticStatus.OK)
         self.requests = 0
@@ -161,6 +156,15 @@ class ShapePlannerNode(BallbotNode):
         self._setup_learn_repeat(values, config)
         self.create_timer(1.0, self.publish_diagnostics)
         self.get_logger().info(f"shape_planner ready (preloaded {values['preload_models']})")
+
+    def _preload(self, model: str, sample_period: float) -> None:
+        """Build the model's planner (loads its compiled Gamma from the disk cache) and run
+        one plan, so the first request pays no first-use costs."""
+        planner = self.service.planner(model, sample_period)
+        planner.plan(straight_line(1.0, 10.0, direction=(1.0,) if planner.nx == 1 else (1.0, 0.0)))
+        # spline requests: scipy.interpolate takes about 0.6 s to import; here, not on the
+        # first such request
+        Spline([0.0, 5.0, 10.0], np.zeros((3, planner.nx)))
 
     def on_plan(self, request, response):
         with self._lock:
