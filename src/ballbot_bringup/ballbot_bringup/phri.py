@@ -22,7 +22,7 @@ from ballbot_dynamics.config import node_defaults
 
 from .closed_loop import ClosedLoop, CmdVel, Mode, Push, make_simulator, make_stack
 
-__all__ = ["LearnRepeatAgent", "learn_repeat_l", "teleop", "TeleopSegment"]
+__all__ = ["LearnRepeatAgent", "learn_repeat_l", "teleop", "TeleopSegment", "ramp_station"]
 
 
 def _reference(arrays) -> Reference:
@@ -38,7 +38,7 @@ class LearnRepeatAgent:
         from ballbot_planner.learn_repeat import LearnRepeat
         from ballbot_planner.planning_service import PlanningService, ServiceConfig
         values = {**node_defaults("ballbot_planner", "shape_planner"), **(overrides or {})}
-        config = ServiceConfig(**{k: values[k] for k in ServiceConfig.__dataclass_fields__})
+        config = ServiceConfig.from_values(values)
         planner = PlanningService(config).planner(values["repeat.model"],
                                                   config.default_sample_period)
         self.core = LearnRepeat.from_values(values, planner)
@@ -175,3 +175,84 @@ def teleop(segments=TELEOP_SEQUENCE, rate: float = 20.0, start: float = 2.0, see
         "final_mode": log.mode[-1], "fallen": log.fallen, "log": log,
         "events": [e for e in log.events if e[1] in ("leg_controller", "outer_loop")]})
     return out
+
+
+# ------------------------------------------------------------------------------ ramps
+def ramp_station(incline_deg: float = 4.0, direction: float = 0.0, seconds: float = 60.0,
+                 seed: int = 0, drive: bool = True) -> dict:
+    """Stand up from rest on a ramp (``incline_deg`` rising towards ``direction`` rad),
+    keep station for ``seconds``, then (``drive``) teleoperate up, down and across it.
+    Figures: the ball's largest and RMS distance from the station point over the
+    station keeping (truth; the station point taken to the map frame through the
+    estimate's offset when station keeping starts), the lean from the vertical and from
+    the floor normal it needed, the lean bias the outer loop holds, the analytic lean,
+    and the velocity errors driving on the ramp."""
+    from ballbot_dynamics import load_params
+    from ballbot_hw_sim.floor import Floor
+    incline = math.radians(incline_deg)
+    loop = _loop(seed, hw={"floor.incline": incline, "floor.incline_direction": direction},
+                 legs_down=True)
+    loop.run_until(1.0)
+    loop.apply(Mode("station_keep"))
+    loop.run_until(30.0)                               # stands up within a few seconds
+    modes = _changes(loop)
+    t0 = next(t for t, m in modes if m == "station_keep")
+    loop.run_until(t0 + seconds)
+    rec = loop.rec
+    k0 = int(np.searchsorted(rec.t, t0))
+    station = loop.stack.outer.loop.station
+    offset = np.array([rec.truth["x"][k0] - rec.est["x"][k0], rec.truth["y"][k0] - rec.est["y"][k0]])
+    truth = _truth_xy(loop, k0, len(rec.t))
+    dist = np.hypot(*(truth - (station + offset)).T)
+    pitch = np.asarray(rec.truth["pitch"][k0:], float)
+    roll = np.asarray(rec.truth["roll"][k0:], float)
+    uphill = np.array([math.cos(direction), math.sin(direction)])
+    # lean into the slope (plane leans [pitch, -roll] along the uphill direction; yaw0 = 0)
+    lean_vertical = float(np.mean(np.stack([pitch, -roll], 1) @ uphill))
+    p = load_params("ballbot_3d")
+    out = {"incline_deg": incline_deg, "station_seconds": seconds,
+           "max_station_error_m": float(dist.max()), "rms_station_error_m": float(np.sqrt(np.mean(dist ** 2))),
+           "lean_from_vertical_deg": math.degrees(lean_vertical),
+           "lean_from_floor_normal_deg": math.degrees(lean_vertical + incline),
+           "lean_bias_deg": math.degrees(float(loop.stack.outer.loop.lean_bias @ uphill)),
+           "static_lean_deg": math.degrees(Floor.static_lean(incline, p["m_b"] + p["m_w"], p["r"],
+                                                             p["m_b"], p["l"])),
+           "stood_up_s": t0, "fallen": loop.sim.status == "fallen",
+           "events": [e for e in loop.events if "slope" in e[2]]}
+    if drive:
+        segments = (TeleopSegment(0.3 * uphill[0], 0.3 * uphill[1], 0.0, 4.0),
+                    TeleopSegment(-0.3 * uphill[0], -0.3 * uphill[1], 0.0, 4.0),
+                    TeleopSegment(-0.3 * uphill[1], 0.3 * uphill[0], 0.0, 4.0))
+        out["drive"] = _drive(loop, segments, loop.t + 1.0)
+        out["fallen"] = loop.sim.status == "fallen"
+    return out
+
+
+def _changes(loop: ClosedLoop) -> list:
+    out, last = [], None
+    for t, m in zip(loop.rec.t, loop.rec.mode):
+        if m != last:
+            out.append((float(t), m))
+            last = m
+    return out
+
+
+def _drive(loop: ClosedLoop, segments, start: float, rate: float = 20.0, settle: float = 3.0) -> dict:
+    """Teleoperate ``segments`` (heading frame) from ``start``; the largest velocity error
+    of each, relative to its speed, from 2 s after its start to its end (truth)."""
+    events, t = [], start
+    for seg in segments:
+        n = int(round(seg.duration * rate))
+        events += [(t + i / rate, CmdVel(seg.vx, seg.vy, seg.wz)) for i in range(n)]
+        t += seg.duration
+    loop.run_until(t + settle, events)
+    rec, errors, t = loop.rec, [], start
+    tt = np.asarray(rec.t)
+    h, vx, vy = (np.asarray(rec.truth[k], float) for k in ("heading", "vx", "vy"))
+    forward, left = np.cos(h) * vx + np.sin(h) * vy, -np.sin(h) * vx + np.cos(h) * vy
+    for seg in segments:
+        m = (tt >= t + 2.0) & (tt <= t + seg.duration)
+        err = np.hypot(forward[m] - seg.vx, left[m] - seg.vy) / math.hypot(seg.vx, seg.vy)
+        errors.append(float(err.max()))
+        t += seg.duration
+    return {"max_velocity_errors": errors, "final_mode": rec.mode[-1]}

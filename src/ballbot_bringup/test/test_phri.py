@@ -35,3 +35,13 @@ def test_teleop_tracks_the_twists_and_stops_after_the_timeout():
     texts = [e[2] for e in r["events"]]
     assert any("teleoperation from balance" in t for t in texts)
     assert any("teleoperation ended" in t for t in texts)
+
+
+def test_station_keeping_on_a_4_deg_ramp():
+    r = phri.ramp_station(4.0, direction=0.8, seconds=60.0, drive=False)
+    assert not r["fallen"]
+    assert r["max_station_error_m"] <= 0.03                      # done when: within 3 cm, 60 s
+    # the lean it needs is the ramp's static lean, learned from the legs and the station
+    assert r["lean_from_vertical_deg"] == pytest.approx(r["static_lean_deg"], abs=0.05)
+    assert r["lean_bias_deg"] == pytest.approx(r["static_lean_deg"], abs=0.1)
+    assert any("4.0 deg" in e[2] or "4.1 deg" in e[2] for e in r["events"])

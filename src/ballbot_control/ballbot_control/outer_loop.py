@@ -3,7 +3,14 @@
 Modes (thesis 3.5, Fig. 4.1):
 
 * ``station_keep``: saturated PD on the ball position error,
-  ``lean = kp (p_s - p) - kd v`` (position error clipped to ``max_position_error``).
+  ``lean = b + kp (p_s - p) - kd v`` (position error clipped to ``max_position_error``).
+  ``b``, the *lean bias*, is the lean the floor needs: on a ramp the robot must lean
+  into the slope to stay (0.64 deg at 4 deg), which a PD only gets from a position
+  error (10 cm at 4 deg). While keeping station within ``bias_band`` of the station
+  point and slower than ``bias_max_speed`` (settled there, not on the way) the bias
+  integrates the PD's position term, ``b' = kp (p_s - p) /
+  station_integral_time`` (norm at most ``max_lean_bias``; 0 s: off), and it is added to
+  every law below, so a velocity command or a learned path on the ramp starts from it.
 * ``velocity``: saturated PI on the velocity error. The commanded velocity (cmd_vel,
   clipped to ``max_velocity``) is shaped into a reference with bounded acceleration and
   jerk; ``lean = a_ref / k_acc + kd (v_ref - v) + kp int(v_ref - v)``; the integral
@@ -127,6 +134,10 @@ class OuterLimits:
     max_accel: float                      # m/s^2 of the velocity reference
     max_jerk: float                       # m/s^3 of the velocity reference
     velocity_gain: float                  # 1/s, reference velocity approach rate
+    station_integral_time: float          # s, lean bias integration (0: off)
+    max_lean_bias: float                  # rad
+    bias_band: float                      # m, the bias integrates only this close to the station
+    bias_max_speed: float                 # m/s ... and this slow
 
 
 def _lean_to_cmd(lean: np.ndarray, rate=None, accel=None) -> AngleCommand:
@@ -156,6 +167,7 @@ class OuterLoop:
         self.v_ref = np.zeros(2)
         self.a_ref = np.zeros(2)
         self.frame_rate = 0.0
+        self.lean_bias = np.zeros(2)           # plane leans (rad): what the floor needs
         self.x_ref = np.zeros(2)
         self.reference: Reference | None = None
         self.ref_t0 = 0.0
@@ -165,6 +177,17 @@ class OuterLoop:
     # ------------------------------------------------------------------ mode changes
     def off(self):
         self.mode = "off"
+
+    def reset_bias(self) -> None:
+        """Forget the lean bias (a new start: another floor maybe)."""
+        self.lean_bias = np.zeros(2)
+
+    def _integrate_bias(self, err, v, dt: float) -> None:
+        lim = self.lim
+        if (lim.station_integral_time > 0 and math.hypot(*err) <= lim.bias_band
+                and math.hypot(*v) <= lim.bias_max_speed):
+            self.lean_bias = saturate_norm(self.lean_bias + self.kp * err * dt
+                                           / lim.station_integral_time, lim.max_lean_bias)
 
     def keep_station(self, point) -> None:
         self.mode = "station_keep"
@@ -227,9 +250,10 @@ class OuterLoop:
         """Desired body angles for this period (None when off).
 
         ``lean_offset`` (plane leans) is added in station keeping and velocity control
-        (e.g. ``ArmCompensation``; a planned reference already contains the arms' effect).
+        (e.g. ``ArmCompensation``; a planned reference already contains the arms' effect);
+        the lean bias in every law.
         """
-        off = np.zeros(2) if lean_offset is None else np.asarray(lean_offset, dtype=float)
+        off = self.lean_bias + (0.0 if lean_offset is None else np.asarray(lean_offset, dtype=float))
         p = np.asarray(p, dtype=float)
         v = np.asarray(v, dtype=float)
         self.events = []
@@ -248,6 +272,7 @@ class OuterLoop:
                 self.events.append(f"stopped: station point moved to ({p[0]:.3f}, {p[1]:.3f})")
         if self.mode == "station_keep":
             err = saturate_norm(self.station - p, self.lim.max_position_error)
+            self._integrate_bias(err, v, dt)
             lean = off + self.kp * err - self.kd * v
             return self._saturate(lean, self.lim.max_lean)
         if self.mode == "compliant":
@@ -275,7 +300,8 @@ class OuterLoop:
                 self.keep_station(ref.position[-1])
                 self.events.append("reference trajectory finished; keeping station at its end")
                 plan_rate = plan_accel = None
-            return self._saturate(plan + comp, self.lim.max_lean_trajectory, plan_rate, plan_accel)
+            return self._saturate(plan + comp + self.lean_bias, self.lim.max_lean_trajectory,
+                                  plan_rate, plan_accel)
         raise ValueError(f"unknown outer-loop mode {self.mode!r}")
 
     def _saturate(self, lean, limit, rate=None, accel=None) -> AngleCommand:

@@ -51,7 +51,7 @@ import numpy as np
 
 from ballbot_dynamics import load_model, load_params
 from ballbot_dynamics.config import build, node_defaults
-from ballbot_dynamics.legs import leg_linearization
+from ballbot_dynamics.legs import leg_linearization, tilt_from_lengths
 from ballbot_dynamics.robot import load_robot
 
 from . import lqr
@@ -61,7 +61,7 @@ from .estimator import EstimatedState, StateEstimator
 from .intent import IntentDetector
 from .legs import LegController, LegInputs, LegParams
 from .outer_loop import ArmCompensation, OuterLimits, OuterLoop, Reference
-from .pid import clamp
+from .pid import clamp, saturate_norm
 from .yaw import YawController, YawGains
 
 __all__ = ["Sensors", "BALANCING_MODES", "STATION_MODES", "TRACKING_MODES", "Restarts", "EstimatorPart", "BalancePart",
@@ -304,6 +304,7 @@ class OuterConfig:
     arm_compensation: bool
     cmd_vel_timeout: float         # s (simulated), velocity mode
     learn_damping: float           # learn: lean = -learn_damping kd v (fraction of the design's kd)
+    bias_from_legs: bool           # standing up: the lean bias from the slope the legs measure
 
 
 @dataclass
@@ -328,8 +329,14 @@ class OuterPart(_Part):
         self.intent = IntentDetector(intent.speed_threshold, intent.settle_speed,
                                      intent.settle_time, intent.enabled)
         self.loop = OuterLoop(design, limits, self.intent, compliance=cfg.learn_damping)
-        self.comp = ArmCompensation(load_model(cfg.model)) if (
+        model = load_model(cfg.model)
+        self.comp = ArmCompensation(model) if (
             cfg.arm_compensation and cfg.model == "ballbot_3d_arms") else None
+        self.legs_geometry = load_robot(cfg.model).legs
+        p = model.params
+        mass = p["m_w"] + p["m_b"] + (2 * p["m_a"] if "m_a" in p else 0.0)
+        # lean from the vertical per floor slope at rest: M r / (sum m_i z_i), upright
+        self.slope_lean = mass * p["r"] / float(np.asarray(model.f_mass_moment(np.zeros(model.n)))[2, 0])
         self.restarts = Restarts()
         self.prev_mode = ""
         self.cmd_vel = np.zeros(2)
@@ -399,6 +406,24 @@ class OuterPart(_Part):
                     loop.mode == "trajectory" and self.prev_mode != mode):
                 loop.stop(p, v)
 
+    def _bias_from_legs(self, state: EstimatedState) -> None:
+        """Standing up with every hoof on the floor: the legs measure the floor's slope
+        (the body's tilt from the floor normal, ``tilt_from_lengths``, against its tilt
+        from the vertical, the IMU's), and the lean bias starts at the lean that slope
+        needs, so the ball does not first roll down a ramp while the bias learns it."""
+        if not all(state.hoof_contact):
+            return
+        roll_f, pitch_f, _ = tilt_from_lengths(self.legs_geometry, state.leg_position)
+        c, s = math.cos(state.yaw), math.sin(state.yaw)
+        roll_g, pitch_g = c * state.roll + s * state.pitch, -s * state.roll + c * state.pitch
+        # the floor normal's lean from the vertical (heading frame) and the lean it needs
+        lean_r, lean_p = -self.slope_lean * (roll_g - roll_f), -self.slope_lean * (pitch_g - pitch_f)
+        roll_d, pitch_d = c * lean_r - s * lean_p, s * lean_r + c * lean_p
+        self.loop.lean_bias = saturate_norm(np.array([pitch_d, -roll_d]),
+                                            self.loop.lim.max_lean_bias)
+        self.events.append(f"the legs measure a floor slope of {math.degrees(math.hypot(roll_g - roll_f, pitch_g - pitch_f)):.1f} deg: "
+                           f"leaning {math.degrees(math.hypot(*self.loop.lean_bias)):.2f} deg into it")
+
     def _start_pending(self, mode: str, k: int) -> None:
         if self.pending is None:
             return
@@ -423,11 +448,14 @@ class OuterPart(_Part):
         t = k * 1e-9
         if self.restarts.check(k, state.odom_reset_ns):
             self.loop.off()                  # a new station point from here
+            self.loop.reset_bias()
             self.prev_mode = ""
         self.last_t = t
         p = np.array([state.x, state.y])
         v = np.array([state.vx, state.vy])
         mode = state.mode
+        if mode == "standing_up" and self.prev_mode == "rest" and self.cfg.bias_from_legs:
+            self._bias_from_legs(state)
         self._choose_law(mode, p, v, t, state.yaw, state.yaw_rate)
         self._start_pending(mode, k)
         self.intent.enabled = self.intent_enabled and mode in ("balance", "station_keep")
@@ -435,7 +463,7 @@ class OuterPart(_Part):
         if self.comp is not None and not (self.loop.mode == "trajectory" and self.ref_has_arms):
             offset = self.comp.lean(state.arm_position)
         cmd = self.loop.step(t, p, v, self.period, offset)
-        self.events = list(self.loop.events)
+        self.events += self.loop.events
         self.prev_mode = mode
         return AngleCommand() if cmd is None else cmd
 

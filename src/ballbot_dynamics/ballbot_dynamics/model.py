@@ -34,7 +34,10 @@ class Model:
       f_mass_matrix (q)->M, f_bias (q,qd)->Cqd+G, f_gravity (q)->G, f_coriolis (q,qd)->Cqd,
       f_coriolis_matrix (q,qd)->C, f_energy (q,qd)->(T,V),
       f_forward_dynamics (q,qd,u)->qdd, f_forward_dynamics_friction (q,qd,u)->qdd,
-      f_linearization (q,qd,u)->(A,B) friction-free, f_position (q)->Cartesian position.
+      f_linearization (q,qd,u)->(A,B) friction-free, f_position (q)->Cartesian position,
+      f_mass_moment (q)->sum of m_i p_i over the point masses and bodies (kg m, model
+      frame; the 3D ballbots: z g is V, so a uniform gravity g_vec acts on q through
+      its Jacobian: Q = (d f_mass_moment / dq)^T g_vec), None for the planar models.
     Shape-planner Functions (built on first use): f_gamma, f_gamma_jacobian,
     f_gamma_prime, f_dynamic_constraint (see ballbot_dynamics.shape).
     Numeric methods are not re-entrant per buffer but are lock-protected.
@@ -43,7 +46,8 @@ class Model:
     def __init__(self, name: str, q_names: Sequence[str], q: ca.SX, qd: ca.SX, T: ca.SX,
                  V: ca.SX, *, actuated_idx, position_idx, shape_sets, friction_idx,
                  params: dict, position_expr: ca.SX | None = None,
-                 friction_coefficients: tuple[float, float, float] | None = None):
+                 friction_coefficients: tuple[float, float, float] | None = None,
+                 mass_moment_expr: ca.SX | None = None):
         self.name = name
         self.q_names = list(q_names)
         self.n = len(self.q_names)
@@ -97,6 +101,8 @@ class Model:
         if position_expr is None:
             position_expr = q[self.position_idx.tolist()]
         self.f_position = ca.Function("position", [q], [ca.densify(position_expr)], ["q"], ["p"])
+        self.f_mass_moment = None if mass_moment_expr is None else ca.Function(
+            "mass_moment", [q], [ca.densify(mass_moment_expr)], ["q"], ["mp"])
 
         self._fast = {}
         self._batch = {}

@@ -233,3 +233,22 @@ def test_rk4_step_numeric(model, rng):
     x = np.concatenate([q, qd])
     step = model.rk4_step_function(2e-3)
     assert np.allclose(model.rk4_step(x, u, 2e-3), np.asarray(step(x, u)).ravel(), atol=1e-14)
+
+
+def test_mass_moment_is_the_potential_and_its_centre_of_mass(rng):
+    """g times the z of sum m_i p_i is V (so its Jacobian gives G, and the Jacobian
+    applied to any uniform gravity vector is that field's generalized force); over the
+    total mass it is the centre of mass: above the ball centre upright."""
+    for name in ("ballbot_3d", "ballbot_3d_arms"):
+        model = load_model(name)
+        p = model.params
+        q = model.q_sym
+        J = ca.jacobian(model.f_mass_moment(q), q)
+        G = ca.Function("g_from_moment", [q], [p["g"] * J[2, :].T])
+        total = p["m_w"] + p["m_b"] + (2 * p["m_a"] if "m_a" in p else 0.0)
+        for _ in range(5):
+            qv = rng.uniform(-0.4, 0.4, model.n)
+            np.testing.assert_allclose(np.asarray(G(qv)).ravel(), model.gravity(qv), atol=1e-9)
+        com = np.asarray(model.f_mass_moment(np.zeros(model.n))).ravel() / total
+        assert abs(com[0]) < 1e-12 and abs(com[1]) < 1e-9 and com[2] > 0.5
+    assert load_model("planar_ballbot").f_mass_moment is None

@@ -3,7 +3,9 @@
 YAML keys (as nav2_map_server): ``image`` (path, relative to the YAML's folder),
 ``resolution`` (m/cell), ``origin`` ([x, y, yaw] of the lower-left pixel's corner in
 the map frame), ``negate`` (0/1), ``occupied_thresh``, ``free_thresh`` (0..1) and
-optionally ``mode`` (``trinary`` default, ``scale``, ``raw``). Pixel interpretation
+optionally ``mode`` (``trinary`` default, ``scale``, ``raw``). Beyond nav2's keys (which
+nav2 ignores): ``incline`` (rad, 0 to 5 deg) and ``incline_direction`` (rad, map frame,
+the direction in which the floor rises), for a map drawn on a ramp (``floor.py``). Pixel interpretation
 (nav2 ``loadMapFromFile``): occupancy p = (maxval - v) / maxval (v / maxval with
 negate); trinary: p > occupied_thresh -> 100, p < free_thresh -> 0, else -1 (unknown);
 scale: the same thresholds with linear values in between; raw: v itself (0..100, else
@@ -39,6 +41,8 @@ class OccupancyMap:
     resolution: float
     origin: tuple[float, float, float]
     source: str = ""
+    incline: float = 0.0                 # rad, the floor's (map YAML ``incline``)
+    incline_direction: float = 0.0       # rad, map frame, the direction it rises
 
     @property
     def width(self) -> int:
@@ -150,12 +154,15 @@ def load_map(name_or_path: str) -> OccupancyMap:
     mode = doc.get("mode", "trinary")
     if mode not in ("trinary", "scale", "raw"):
         raise MapError(f"{where}: 'mode' must be trinary, scale or raw, got {mode!r}")
+    incline = _number(doc, "incline", where, 0.0, math.radians(5.0) + 1e-12) \
+        if "incline" in doc else 0.0
+    direction = _number(doc, "incline_direction", where) if "incline_direction" in doc else 0.0
     image_path = Path(image) if os.path.isabs(image) else path.parent / image
     pixels, maxval = read_pgm(image_path)
     data = _interpret(pixels, maxval, bool(negate), occ, free, mode)
     return OccupancyMap(data=np.ascontiguousarray(data[::-1]), resolution=resolution,
                         origin=(float(origin[0]), float(origin[1]), float(origin[2])),
-                        source=str(path))
+                        source=str(path), incline=incline, incline_direction=direction)
 
 
 def _interpret(pixels, maxval, negate, occ, free, mode) -> np.ndarray:

@@ -13,7 +13,7 @@ Input P = [u (m), Q_b (n), tau_yaw, v_leg (3), F (3), h]:
 
 Dynamics (all generalized forces enter through the model's own mass matrix):
 
-    qdd   = model.forward_dynamics(q, qd, u, friction) + M(q)^-1 (Q_b + Q_c + Q_d + Q_lim)
+    qdd   = model.forward_dynamics(q, qd, u, friction) + M(q)^-1 (Q_b + Q_c + Q_d + Q_lim + Q_g)
     I'zz psidd = tau_yaw + Q_c,psi - D_yv psid - D_yc tanh(psid / eps)
     s_dot = v_leg, zero while stalled or at a travel limit
 
@@ -25,6 +25,9 @@ Dynamics (all generalized forces enter through the model's own mass matrix):
   spring force reaches the stall force while extending); through psi they also give a
   yaw torque. Ball casters: no horizontal hoof forces.
 * Q_lim: joint-limit stops (spring-damper beyond a limit) on the arm joints.
+* Q_g = J_m(q)^T dg: an inclined floor (``floor.py``): gravity in the drive-unit frame
+  differs from the model's (0, 0, -g) by the uniform field dg; J_m is the Jacobian of
+  the model's mass moment sum m_i p_i (``Model.f_mass_moment``). Zero on a flat floor.
 * Yaw: the model has no yaw; the body yaw psi is integrated alongside with the body's
   yaw inertia I'zz (model parameter), the yaw motor torque and bearing friction. Its
   reaction on the drive unit is not modelled (the drive unit does not yaw).
@@ -67,6 +70,7 @@ class PlantConfig:
     arm_upper: tuple
     arm_limit_stiffness: float    # N m/rad
     arm_limit_damping: float      # N m s/rad
+    gravity_change: tuple = (0.0, 0.0, 0.0)   # m/s^2, drive-unit frame: the floor's incline
 
 
 class Plant:
@@ -97,7 +101,7 @@ class Plant:
         self.sl_force = slice(m + n + 4, m + n + 7)
         self.i_height = m + n + 7
         self.np_ = m + n + 8
-        self.nk = 8 + 2 * max(len(self.arm_idx), 1)
+        self.nk = 8 + 2 * max(len(self.arm_idx), 1) + 3
         self.constants = self._constants()
         self.function = self._build()
         self._fast = FastFunction(self.function)
@@ -111,7 +115,8 @@ class Plant:
             self._buf.set_res(i, memoryview(a))
 
     def _constants(self) -> np.ndarray:
-        """K = [k_leg, c_leg, F_stall, D_yv, D_yc, eps_yaw, k_lim, c_lim, lower..., upper...]."""
+        """K = [k_leg, c_leg, F_stall, D_yv, D_yc, eps_yaw, k_lim, c_lim, lower..., upper...,
+        dg (3)]."""
         c = self.config
         na = max(len(self.arm_idx), 1)
         lower = list(c.arm_lower)[:len(self.arm_idx)] or [0.0]
@@ -119,8 +124,9 @@ class Plant:
         if c.yaw_smoothing <= 0:
             raise ValueError("yaw smoothing must be > 0")
         K = [c.leg_stiffness, c.leg_damping, c.leg_stall_force, c.yaw_viscous, c.yaw_coulomb,
-             c.yaw_smoothing, c.arm_limit_stiffness, c.arm_limit_damping, *lower, *upper]
-        assert len(K) == 8 + 2 * na
+             c.yaw_smoothing, c.arm_limit_stiffness, c.arm_limit_damping, *lower, *upper,
+             *c.gravity_change]
+        assert len(K) == self.nk
         return np.asarray(K, float)
 
     # ------------------------------------------------------------------------------
@@ -174,7 +180,10 @@ class Plant:
             over = ca.if_else(a > hi, -k_lim * (a - hi) - c_lim * ad, 0)
             under = ca.if_else(a < lo, -k_lim * (a - lo) - c_lim * ad, 0)
             Qlim[i] = over + under
-        Qext = P[self.sl_qb] + Qc[:n] + Qd + Qlim
+        # An inclined floor: the uniform field dg on every mass
+        dg = K[8 + 2 * max(na, 1):8 + 2 * max(na, 1) + 3]
+        Qg = ca.mtimes(ca.jacobian(model.f_mass_moment(q), q).T, dg)
+        Qext = P[self.sl_qb] + Qc[:n] + Qd + Qlim + Qg
         fd = model.f_forward_dynamics_friction if self.config.friction else model.f_forward_dynamics
         qdd = fd(q, qd, u) + spd_solve(model.f_mass_matrix(q), Qext)
         izz = float(model.params["I_zz"])
@@ -208,6 +217,12 @@ class Plant:
                                          cse(ca.densify(heights))],
                         ["X", "P", "K"], ["X_next", "N", "heights"])
         return compiled(f)
+
+    def set_gravity_change(self, dg) -> None:
+        """The floor's uniform field dg (m/s^2, drive-unit frame) from the next step."""
+        dg = np.asarray(dg, dtype=float).reshape(3)
+        self.constants[-3:] = dg
+        self._in[2][-3:] = dg
 
     def step(self, X: np.ndarray, P: np.ndarray):
         """(X_next, N (3,), hoof heights (3,) at X); fresh arrays."""

@@ -18,7 +18,7 @@ from ballbot_dynamics.config import ParameterError, build, node_defaults
 from .laser import LaserConfig
 from .sensors import ImuConfig
 
-__all__ = ["SimConfig", "InitialState", "DriveConfig", "YawDriveConfig", "LegDriveConfig",
+__all__ = ["SimConfig", "InitialState", "FloorConfig", "DriveConfig", "YawDriveConfig", "LegDriveConfig",
            "ArmJointConfig", "SafetyConfig", "DisturbanceLimits", "EncoderConfig",
            "sim_config", "MODELS"]
 
@@ -77,6 +77,12 @@ class DisturbanceLimits:
 
 
 @dataclass(frozen=True)
+class FloorConfig:
+    incline: float              # rad, 0..5 deg; 0: the map's (its YAML's incline), else flat
+    incline_direction: float    # rad, map frame: the direction in which the floor rises
+
+
+@dataclass(frozen=True)
 class EncoderConfig:
     ball_resolution: float      # rad
     yaw_resolution: float       # rad
@@ -93,6 +99,7 @@ class SimConfig:
     control_rate: float         # Hz, sensors and command periods (a whole number)
     friction: bool              # ball friction D_c, D_v
     coulomb_smoothing: float    # rad/s, tanh width of the Coulomb sign
+    floor: FloorConfig
     initial: InitialState
     drive: DriveConfig
     yaw: YawDriveConfig
@@ -125,6 +132,8 @@ class SimConfig:
             fail("laser.angle_max", "must exceed laser.angle_min")
         if not 0 < self.safety.fall_angle < math.pi / 2:
             fail("safety.fall_angle", "must be in (0, pi/2)")
+        if not 0.0 <= self.floor.incline <= math.radians(5.0) + 1e-12:
+            fail("floor.incline", f"must be in [0, 5 deg] (rad), got {self.floor.incline!r}")
         for name in ("orientation_bias", "gyro_bias", "accel_bias"):
             if len(getattr(self.imu, name)) != 3:
                 fail(f"imu.{name}", "must have 3 entries")

@@ -7,7 +7,11 @@ is an integer physics tick count; stamps are ``control tick x control period`` i
 
 Frames: the model's coordinates are in the drive-unit frame, whose heading is fixed at
 the reset yaw ``yaw0`` (the drive unit does not yaw). The map-frame ball centre is
-``(x0, y0) + Rz(yaw0) c(q)``; the body's heading is ``yaw0 + psi``.
+``(x0, y0) + Rz(yaw0) c(q)``; the body's heading is ``yaw0 + psi``. The floor may be
+inclined (``floor.incline``, or the map's ``incline``; ``floor.py``): the map and the
+drive-unit frame then lie in the floor's plane, gravity has a component along it, and
+the body lean the IMU, the ground truth and ``reset`` speak of is the lean from the
+vertical (the model's angles are from the floor's normal).
 
 Commands (validated; refused ones are never integrated, see ``CommandResult``):
 * ball motor currents (4, A) [x_pos, x_neg, y_pos, y_neg], saturated at the drive's
@@ -40,6 +44,7 @@ from ballbot_dynamics.fastcall import FastFunction
 from ballbot_dynamics.kinematics import body_angular_velocity, body_rotation
 from ballbot_dynamics.robot import Robot, load_robot
 
+from .floor import Floor
 from .laser import Laser
 from .maps import OccupancyMap, load_map
 from .obstacles import Obstacle, ObstacleSet
@@ -110,6 +115,10 @@ class Simulator:
         self.robot: Robot = load_robot(cfg.model)
         self.has_arms = cfg.model == "ballbot_3d_arms"
         self.leg_geometry = self.robot.legs
+        if grid is None and load_grid and cfg.map:
+            grid = load_map(cfg.map)
+        self.grid = grid
+        self.floor = self._floor(cfg, grid)
         plant_cfg = PlantConfig(
             friction=cfg.friction, yaw_viscous=cfg.yaw.viscous, yaw_coulomb=cfg.yaw.coulomb,
             yaw_smoothing=cfg.yaw.smoothing, leg_stiffness=cfg.legs.stiffness,
@@ -121,9 +130,6 @@ class Simulator:
         self._build_sensor_function()
 
         self.imu = ImuModel(cfg.imu)
-        if grid is None and load_grid and cfg.map:
-            grid = load_map(cfg.map)
-        self.grid = grid
         self.laser = Laser(cfg.laser, grid)
         self.obstacles = ObstacleSet()
         self.joint_names = ["ball_x", "ball_y", "yaw", "leg_1", "leg_2", "leg_3"]
@@ -153,11 +159,19 @@ class Simulator:
             raise ValueError(f"hw_sim initial state: {result.message}")
 
     # -- construction helpers -----------------------------------------------------------
+    def _floor(self, cfg: SimConfig, grid: OccupancyMap | None) -> Floor:
+        """``floor.incline`` when set, else the map's incline (flat without)."""
+        g = float(self.model.params["g"])
+        if cfg.floor.incline > 0.0 or grid is None:
+            return Floor(cfg.floor.incline, cfg.floor.incline_direction, g)
+        return Floor(grid.incline, grid.incline_direction, g)
+
     def _build_sensor_function(self) -> None:
         """CasADi kinematics of the sensors from the model's conventions (kinematics.py)."""
         model, n = self.model, self.model.n
         q, qd, qdd = ca.SX.sym("q", n), ca.SX.sym("qd", n), ca.SX.sym("qdd", n)
         psi, psid, psidd = ca.SX.sym("psi"), ca.SX.sym("psid"), ca.SX.sym("psidd")
+        gravity = ca.SX.sym("gravity", 3)            # m/s^2, drive-unit frame
         Q, QD, QDD = ca.vertcat(q, psi), ca.vertcat(qd, psid), ca.vertcat(qdd, psidd)
         R = body_rotation(q[self.plant.i_phi_x], q[self.plant.i_phi_y])
         Rb = ca.mtimes(R, rz_sym(psi))
@@ -166,15 +180,14 @@ class Simulator:
         J = ca.jacobian(imu, Q)
         v = ca.mtimes(J, QD)
         a = ca.jtimes(v, Q, QD) + ca.mtimes(J, QDD)
-        g = float(self.params["g"])
-        f_body = ca.mtimes(Rb.T, a + ca.DM([0, 0, g]))
+        f_body = ca.mtimes(Rb.T, a - gravity)
         w_body = body_angular_velocity(Rb, Q, QD)
         r = float(self.params["r"])
         laser = center + ca.mtimes(Rb, ca.DM([self.robot.laser_forward, 0,
                                               self.robot.laser_height - r]))
         vc = ca.jtimes(center, q, qd)
         self._sensor_f = ca.Function(
-            "hw_sim_sensors", [q, qd, qdd, psi, psid, psidd],
+            "hw_sim_sensors", [q, qd, qdd, psi, psid, psidd, gravity],
             [ca.densify(ca.reshape(Rb, 9, 1)), ca.densify(w_body), ca.densify(f_body),
              ca.densify(laser), ca.densify(center), ca.densify(vc)])
         self._sensors = FastFunction(self._sensor_f)
@@ -192,9 +205,10 @@ class Simulator:
     def reset(self, x: float = 0.0, y: float = 0.0, yaw: float = 0.0, roll: float = 0.0,
               pitch: float = 0.0, legs_down: bool = True, vx: float = 0.0,
               vy: float = 0.0) -> CommandResult:
-        """Put the robot at (x, y, yaw) in the map, body lean (roll, pitch), the ball
-        rolling at (vx, vy) m/s (map frame; only while balancing, legs up) with the body
-        not rotating; refused (nothing changes) with the reason when impossible."""
+        """Put the robot at (x, y, yaw) in the map, body lean (roll, pitch) from the
+        vertical, the ball rolling at (vx, vy) m/s (map frame; only while balancing, legs
+        up) with the body not rotating; refused (nothing changes) with the reason when
+        impossible."""
         values = dict(x=x, y=y, yaw=yaw, roll=roll, pitch=pitch, vx=vx, vy=vy)
         for key, value in values.items():
             if not _finite([value]):
@@ -204,16 +218,17 @@ class Simulator:
         fall = self.config.safety.fall_angle
         if math.acos(max(-1.0, min(1.0, math.cos(roll) * math.cos(pitch)))) >= fall:
             return CommandResult(False, message=f"reset: lean beyond the fall angle {fall:.3f} rad")
+        phi_x, phi_y = self.floor.lean_from_normal(roll, pitch, yaw)   # the model's angles
         lengths = np.zeros(3)
         if legs_down:
-            lengths = legs_mod.touch_lengths(self.leg_geometry, roll, pitch)
+            lengths = legs_mod.touch_lengths(self.leg_geometry, phi_x, phi_y)
             if np.any(lengths < 0.0) or np.any(lengths > self.leg_geometry.max_length):
                 return CommandResult(False, message=f"reset: the legs cannot reach the floor "
                                                     f"at roll {roll}, pitch {pitch} (need {lengths})")
         n = self.model.n
         X = np.zeros(self.plant.nx)
-        X[self.plant.i_phi_x] = roll
-        X[self.plant.i_phi_y] = pitch
+        X[self.plant.i_phi_x] = phi_x
+        X[self.plant.i_phi_y] = phi_y
         X[self.plant.sl_s] = lengths
         # ball angles that put the ball centre at the drive frame's origin (c is r theta
         # plus a lean term, linear in theta with slope r)
@@ -226,6 +241,12 @@ class Simulator:
         X[n + self.plant.i_theta[1]] = (-s * vx + c * vy) / r
         self.X = X
         self.x0, self.y0, self.yaw0 = float(x), float(y), float(yaw)
+        # gravity in this drive-unit frame: the plant's uniform field, the sensors' g,
+        # the vertical the fall and lean are measured from, the IMU's world rotation
+        self.gravity = self.floor.gravity(self.yaw0)
+        self.plant.set_gravity_change(self.floor.gravity_change(self.yaw0))
+        self._up = self.floor.up(self.yaw0)
+        self._R_wd = self.floor.world_rotation(self.yaw0)
         self.qdd = np.zeros(n)
         self.psidd = 0.0
         self.currents = np.zeros(4)
@@ -300,9 +321,15 @@ class Simulator:
         a = R @ [r * (qdd[ix] + qdd[py]), r * (qdd[iy] - qdd[px])]
         return p, v, a
 
+    def _cos_lean(self, phi_x: float, phi_y: float) -> float:
+        """Cosine of the body axis' angle from the vertical (model angles)."""
+        u = self._up
+        cx = math.cos(phi_x)
+        return cx * math.sin(phi_y) * u[0] - math.sin(phi_x) * u[1] + cx * math.cos(phi_y) * u[2]
+
     def lean_angle(self) -> float:
         """Angle (rad) between the body axis and the vertical."""
-        c = math.cos(self.q[self.plant.i_phi_x]) * math.cos(self.q[self.plant.i_phi_y])
+        c = self._cos_lean(self.q[self.plant.i_phi_x], self.q[self.plant.i_phi_y])
         return math.acos(max(-1.0, min(1.0, c)))
 
     def take_events(self) -> list[tuple[str, str]]:
@@ -484,7 +511,7 @@ class Simulator:
         self.tick += 1
         if self.push_ticks_left > 0:
             self.push_ticks_left -= 1
-        if math.cos(X[pl.i_phi_x]) * math.cos(X[pl.i_phi_y]) < self._cos_fall:
+        if self._cos_lean(X[pl.i_phi_x], X[pl.i_phi_y]) < self._cos_fall:
             self.fallen = True
             self.X[pl.sl_qd] = 0.0
             self.X[pl.i_psid] = 0.0
@@ -555,15 +582,14 @@ class Simulator:
         """True body rotation (drive frame), rates, IMU specific force, laser position."""
         pl = self.plant
         Rb, w, f, laser, center, vc = self._sensors(self.q, self.qd, self.qdd, self.psi,
-                                                    self.X[pl.i_psid], self.psidd)
+                                                    self.X[pl.i_psid], self.psidd, self.gravity)
         return dict(R_db=Rb.reshape(3, 3, order="F"), omega_body=w, specific_force=f,
                     laser=laser, center=center, center_velocity=vc)
 
     def _measure(self) -> Measurement:
         pl = self.plant
         kin = self.kinematics()
-        Rz0 = rot_z(self.yaw0)
-        R_wb = Rz0 @ kin["R_db"]
+        R_wb = self._R_wd @ kin["R_db"]
         imu = self.imu.measure(R_wb, kin["omega_body"], kin["specific_force"])
         q, qd = self.q, self.qd
         positions = [q[pl.i_theta[0]], q[pl.i_theta[1]], self.psi, *self.leg_positions]
@@ -599,7 +625,9 @@ class Simulator:
         return self.x0 + c * x - s * y, self.y0 + s * x + c * y
 
     def ground_truth(self, kin: dict | None = None) -> dict:
-        """True state in the map frame (ball centre, velocities, body lean, yaw, legs)."""
+        """True state in the map frame (ball centre, velocities, body lean from the
+        vertical, yaw, legs). On an inclined floor the lean rates are the model's (from
+        the normal; the difference is second order in the incline)."""
         pl = self.plant
         kin = kin or self.kinematics()
         cx, cy = kin["center"][0], kin["center"][1]
@@ -609,7 +637,8 @@ class Simulator:
         out = dict(x=self.x0 + c * cx - s * cy, y=self.y0 + s * cx + c * cy,
                    vx=c * vx - s * vy, vy=s * vx + c * vy,
                    heading=self.yaw0 + self.psi, yaw_rate=float(self.X[pl.i_psid]), psi=self.psi,
-                   roll=float(q[pl.i_phi_x]), pitch=float(q[pl.i_phi_y]),
+                   **dict(zip(("roll", "pitch"), self.floor.lean_from_vertical(
+                       float(q[pl.i_phi_x]), float(q[pl.i_phi_y]), self.yaw0))),
                    roll_rate=float(qd[pl.i_phi_x]), pitch_rate=float(qd[pl.i_phi_y]),
                    theta_x=float(q[pl.i_theta[0]]), theta_y=float(q[pl.i_theta[1]]),
                    theta_x_rate=float(qd[pl.i_theta[0]]), theta_y_rate=float(qd[pl.i_theta[1]]),

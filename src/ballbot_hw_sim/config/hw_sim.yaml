@@ -22,7 +22,10 @@ hw_sim:
     friction: true               # ball friction D_c, D_v of the model (eq. 3.6)
     coulomb_smoothing: 0.01      # rad/s, tanh width of the Coulomb sign (numerical, 0 = exact sign)
     diagnostics_period: 1.0      # s between periodic diagnostics (events are published at once)
-    initial:                     # state at start-up (as hw_sim/reset)
+    floor:                       # an inclined floor (ramp), see floor.py; map frame
+      incline: 0.0               # rad, up to 0.0873 (5 deg); 0: the map's (its YAML's incline), flat without
+      incline_direction: 0.0     # rad, the direction in which the floor rises
+    initial:                     # state at start-up (as hw_sim/reset); roll, pitch from the vertical
       x: 0.5
       y: 0.5
       yaw: 0.0

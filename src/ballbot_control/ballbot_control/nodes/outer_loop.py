@@ -37,6 +37,11 @@ DESCRIPTIONS = {
     "max_accel": "m/s^2, acceleration limit of the velocity reference (may be set at run time)",
     "max_jerk": "m/s^3, jerk limit of the velocity reference (may be set at run time)",
     "velocity_gain": "1/s, rate at which the velocity reference approaches cmd_vel",
+    "station_integral_time": "s, integration time of the lean bias (the lean a ramp needs, learned from the station-keeping position error; added in every law); 0: off",
+    "max_lean_bias": "rad, norm limit of the lean bias",
+    "bias_band": "m, the lean bias integrates only while the ball is this close to the station point",
+    "bias_max_speed": "m/s, ... and slower than this (settled at the station, not on the way to it)",
+    "bias_from_legs": "when standing up, start the lean bias at the lean the floor slope measured by the legs needs",
     "arm_compensation": "with an arms model: lean the body so the arms' static effect on the ball is cancelled",
     "cmd_vel_timeout": "s (simulated) without cmd_vel before the velocity command falls to zero (velocity mode; teleop ends by leg_controller's teleop_timeout)",
     "learn_damping": "learn mode: lean = -learn_damping kd v, the velocity damping as a fraction of the velocity loop's kd (0: no damping)",
@@ -48,10 +53,12 @@ DESCRIPTIONS = {
 }
 VALIDATORS = {"control_rate": CONTROL_RATE, **{k: positive for k in (
     "max_lean", "max_lean_trajectory", "max_compensation", "max_position_error",
-    "velocity_gain", "cmd_vel_timeout", "intent.speed_threshold",
+    "velocity_gain", "cmd_vel_timeout", "intent.speed_threshold", "max_lean_bias", "bias_band",
+    "bias_max_speed",
     "intent.settle_speed", "diagnostics_period")}, "intent.settle_time": non_negative,
     "max_velocity": in_range(0.01, 3.0), "max_accel": in_range(0.01, 5.0),
-    "max_jerk": in_range(0.1, 50.0), "learn_damping": non_negative}
+    "max_jerk": in_range(0.1, 50.0), "learn_damping": non_negative,
+    "station_integral_time": non_negative}
 #: limits a user may change at run time (``ros2 param set``), applied from the next tick
 DYNAMIC_LIMITS = ("max_velocity", "max_accel", "max_jerk")
 

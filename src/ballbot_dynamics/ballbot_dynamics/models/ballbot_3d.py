@@ -19,7 +19,8 @@ Q_NAMES = ["theta_x", "theta_y", "phi_x", "phi_y"]
 
 
 def ball_and_body(p: dict, q, qd, theta_x, theta_y, phi_x, phi_y):
-    """Kinetic and potential energy of ball + body, the ball-centre position, and R."""
+    """Kinetic and potential energy of ball + body, the ball-centre position, R, and
+    the mass moment m_w c + m_b com (kg m, its z times g is V)."""
     r = p["r"]
     center = ca.vertcat(r * (theta_x + phi_y), r * (theta_y - phi_x), 0)
     v = ca.jtimes(center, q, qd)
@@ -29,12 +30,13 @@ def ball_and_body(p: dict, q, qd, theta_x, theta_y, phi_x, phi_y):
     com = center + ca.mtimes(R, ca.vertcat(0, 0, p["l"]))
     T_body = rigid_body_kinetic_energy(p["m_b"], com, R, (p["I_xx"], p["I_yy"], p["I_zz"]), q, qd)
     V = p["m_b"] * p["g"] * com[2]
-    return T_ball + T_body, V, center, R
+    return T_ball + T_body, V, center, R, p["m_w"] * center + p["m_b"] * com
 
 
 def build(p: dict) -> Model:
     q = ca.SX.sym("q", 4)
     qd = ca.SX.sym("qd", 4)
-    T, V, center, _ = ball_and_body(p, q, qd, q[0], q[1], q[2], q[3])
+    T, V, center, _, moment = ball_and_body(p, q, qd, q[0], q[1], q[2], q[3])
     return Model("ballbot_3d", Q_NAMES, q, qd, T, V, actuated_idx=[0, 1], position_idx=[0, 1],
-                 shape_sets=[[2, 3]], friction_idx=[0, 1], params=p, position_expr=center[:2])
+                 shape_sets=[[2, 3]], friction_idx=[0, 1], params=p, position_expr=center[:2],
+                 mass_moment_expr=moment)

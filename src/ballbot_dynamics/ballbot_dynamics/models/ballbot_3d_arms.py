@@ -38,7 +38,7 @@ def arm_direction(a1, a2):
 def build(p: dict) -> Model:
     q = ca.SX.sym("q", 8)
     qd = ca.SX.sym("qd", 8)
-    T, V, center, R = ball_and_body(p, q, qd, q[0], q[1], q[6], q[7])
+    T, V, center, R, moment = ball_and_body(p, q, qd, q[0], q[1], q[6], q[7])
     inertia = (p["I_a_xx"], p["I_a_yy"], p["I_a_zz"])
     for side, (i1, i2) in ((+1.0, (2, 3)), (-1.0, (4, 5))):
         A = ca.mtimes(R, arm_direction(q[i1], q[i2]))
@@ -46,6 +46,7 @@ def build(p: dict) -> Model:
         end = shoulder + ca.mtimes(A, ca.vertcat(0, 0, -p["l_a"]))
         T = T + rigid_body_kinetic_energy(p["m_a"], end, A, inertia, q, qd)
         V = V + p["m_a"] * p["g"] * end[2]
+        moment = moment + p["m_a"] * end
     return Model("ballbot_3d_arms", Q_NAMES, q, qd, T, V, actuated_idx=range(6),
                  position_idx=[0, 1], shape_sets=[[6, 7], [2, 3], [4, 5]], friction_idx=[0, 1],
-                 params=p, position_expr=center[:2])
+                 params=p, position_expr=center[:2], mass_moment_expr=moment)
