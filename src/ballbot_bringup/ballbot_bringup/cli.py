@@ -96,9 +96,8 @@ def cmd_goal(args: argparse.Namespace) -> int:
 def cmd_push(args: argparse.Namespace) -> int:
     from . import client
     values = [args.fx, args.fy, args.duration, args.height]
-    if not all(math.isfinite(v) for v in values) or args.duration <= 0 or args.height < 0:
-        print("ballbot push: forces must be finite, duration > 0 s, height >= 0 m",
-              file=sys.stderr)
+    if not all(math.isfinite(v) for v in values) or args.duration <= 0:
+        print("ballbot push: forces and height must be finite, duration > 0 s", file=sys.stderr)
         return 2
     return client.push(args.fx, args.fy, args.duration, args.height, timeout=args.timeout)
 
@@ -177,12 +176,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=cmd_goal)
 
     p = sub.add_parser("push", help="push the simulated robot (hw_sim/apply_disturbance)",
-                       description="Apply a horizontal force to the body, map frame.")
+                       description="Apply a horizontal force (map frame) to the body (a "
+                                   "shove, e.g. --height 1.3 at the shoulder) or to the ball "
+                                   "(a kick: a negative height, down to minus the ball radius, "
+                                   "e.g. --height -0.05).")
     p.add_argument("fx", type=float, help="N")
     p.add_argument("fy", type=float, help="N")
     p.add_argument("--duration", type=float, default=0.2, help="s (default 0.2)")
     p.add_argument("--height", type=float, default=0.0,
-                   help="m above the ball centre; 0 = the body's centre of mass")
+                   help="m above the ball centre on the body axis; 0 = the body's centre of "
+                        "mass; below 0: a kick at the ball, that far below its centre")
     p.add_argument("--timeout", type=float, default=5.0, help="s to wait for the service")
     p.set_defaults(func=cmd_push)
 

@@ -87,6 +87,8 @@ class Reset:
     roll: float = 0.0
     pitch: float = 0.0
     legs_down: bool = False
+    vx: float = 0.0               # m/s, map frame: a rolling start (balancing)
+    vy: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -115,8 +117,10 @@ class Log:
     mode: list                  # (M,) the mode the state carried
     status: list                # (M,) hw_sim status
     push: np.ndarray            # (M, 2) N, the push being applied (map frame)
-    events: list                # (t, source, text): requests, refusals, controller events
+    events: list                # (t, source, text): requests, refusals, controller events,
+                                # the simulator's contacts and fall
     physics: dict = field(default_factory=dict)   # record_physics: "t", "position", "velocity", "acceleration"
+    contact: np.ndarray | None = None   # (M, 2): total obstacle contact force (N), deepest penetration (m)
 
     @property
     def fallen(self) -> bool:
@@ -150,6 +154,7 @@ class _Recorder:
         self.truth = {k: [] for k in TRUTH_KEYS + ("legs", "hoofs") + (("arms",) if has_arms else ())}
         self.est = {k: [] for k in EST_KEYS}
         self.lean, self.cur, self.yaw, self.legs, self.arms = [], [], [], [], []
+        self.contact = []
 
     def add(self, m: Measurement, sim: Simulator, c: Commands) -> None:
         tr = m.truth
@@ -172,6 +177,8 @@ class _Recorder:
         self.mode.append(s.mode)
         self.status.append(sim.status)
         self.push.append(sim.push_force_map if sim.push_ticks_left > 0 else (0.0, 0.0))
+        self.contact.append((sum(math.hypot(*c["force"]) for c in sim.contacts),
+                             max((c["penetration"] for c in sim.contacts), default=0.0)))
 
     def log(self, events, physics) -> Log:
         a = np.asarray
@@ -179,7 +186,8 @@ class _Recorder:
                    {k: a(v, dtype=float) for k, v in self.est.items()}, a(self.lean).reshape(-1, 2),
                    a(self.cur).reshape(-1, 4), a(self.yaw), a(self.legs).reshape(-1, 3),
                    a(self.arms).reshape(-1, 4) if self.arms else None, self.mode, self.status,
-                   a(self.push).reshape(-1, 2), events, physics)
+                   a(self.push).reshape(-1, 2), events, physics,
+                   a(self.contact, dtype=float).reshape(-1, 2))
 
 
 # ------------------------------------------------------------------------------ the loop
@@ -235,7 +243,7 @@ def _apply_event(ev, sim: Simulator, stack: ControlStack, t: float, events: list
     elif isinstance(ev, Arms):
         stack.set_arm_trajectory(ev.trajectory)
     elif isinstance(ev, Reset):
-        r = sim.reset(ev.x, ev.y, ev.yaw, ev.roll, ev.pitch, ev.legs_down)
+        r = sim.reset(ev.x, ev.y, ev.yaw, ev.roll, ev.pitch, ev.legs_down, ev.vx, ev.vy)
         if r.accepted:
             reset[0] = sim.stamp_ns
         events.append((t, "hw_sim/reset", r.message))
@@ -283,6 +291,8 @@ class ClosedLoop:
         sim, m = self.sim, self.measurement
         c = self.stack.step(sensors_of(m, sim, self.reset_ns[0]))
         self.events.extend((self.t, node, e) for node, e in self.stack.events)
+        self.events.extend((self.t, "hw_sim", text) for level, text in sim.take_events()
+                           if level == "info" or text.startswith("fallen"))
         for agent in self.agents:
             agent.tick(self, c)
         self.rec.add(m, sim, c)

@@ -22,7 +22,8 @@ from ballbot_dynamics.config import node_defaults
 
 from .closed_loop import ClosedLoop, CmdVel, Mode, Push, make_simulator, make_stack
 
-__all__ = ["LearnRepeatAgent", "learn_repeat_l", "teleop", "TeleopSegment", "ramp_station"]
+__all__ = ["LearnRepeatAgent", "learn_repeat_l", "teleop", "TeleopSegment", "ramp_station",
+           "wall", "wall_map", "shove_and_kick", "PUSHES"]
 
 
 def _reference(arrays) -> Reference:
@@ -256,3 +257,91 @@ def _drive(loop: ClosedLoop, segments, start: float, rate: float = 20.0, settle:
         errors.append(float(err.max()))
         t += seg.duration
     return {"max_velocity_errors": errors, "final_mode": rec.mode[-1]}
+
+
+# ------------------------------------------------------------------------------ collisions
+WALL_X = 1.5                     # m, map frame: the face of the test wall
+
+
+def wall_map():
+    """A 6 m x 4 m floor with a 0.2 m thick wall whose face is at x = WALL_X."""
+    from ballbot_hw_sim.maps import OccupancyMap
+    res = 0.05
+    data = np.zeros((80, 120), np.int8)              # origin (-2, -2)
+    col = int(round((WALL_X + 2.0) / res))
+    data[:, col:col + 4] = 100
+    return OccupancyMap(data, res, (-2.0, -2.0, 0.0), source="wall")
+
+
+def wall(speed: float, gap: float = 0.6, push_on: float = 1.5, seed: int = 0,
+         grid=None) -> dict:
+    """Drive into a wall at ``speed`` m/s: teleoperated at that speed, the robot is put
+    rolling at it with its body ``gap`` m from the wall (a rolling start: the drive's
+    friction caps the speed it can hold to about 0.8 m/s), and the twist goes on for
+    ``push_on`` s after it would reach the wall, then stops. Outcome: ``recovered``
+    (balancing and at rest again) or ``fallen`` (and the simulator's report), with the
+    speed at the first contact, the peak contact force and penetration and lean."""
+    from ballbot_dynamics.robot import load_robot
+    from ballbot_hw_sim.sim_config import sim_config
+    from ballbot_hw_sim.simulator import Simulator
+    from .closed_loop import Reset
+    values = {"model": "ballbot_3d", "control_rate": 200, "physics_rate": 1000, "seed": seed,
+              "initial.legs_down": False, "initial.x": 0.0, "initial.y": 0.0}
+    sim = Simulator(sim_config(values), grid=wall_map() if grid is None else grid)
+    loop = ClosedLoop(sim, make_stack(sim, True), stop_when_fallen=False)
+    x0 = WALL_X - load_robot("ballbot_3d").body_radius - gap
+    t_contact = 1.0 + gap / speed
+    t_end = t_contact + push_on
+    events = [(t, CmdVel(speed, 0.0, 0.0)) for t in np.arange(0.5, t_end, 0.05)]
+    events.append((1.0, Reset(x0, 0.0, vx=speed)))
+    loop.run_until(t_end + 4.0, events)
+    log = loop.log()
+    finite = all(np.all(np.isfinite(v)) for v in log.truth.values()) and np.all(np.isfinite(log.contact))
+    touching = np.nonzero(log.contact[:, 0] > 0)[0]
+    before = touching[0] - 1 if touching.size else 0
+    speed_now = np.hypot(log.truth["vx"], log.truth["vy"])
+    fallen = log.fallen
+    reported = [e[2] for e in log.events if e[1] == "hw_sim" and e[2].startswith("fallen")]
+    recovered = (not fallen and log.mode[-1] in ("balance", "station_keep")
+                 and float(speed_now[-1]) < 0.05)
+    return {"speed": speed, "outcome": "fallen" if fallen else ("recovered" if recovered else "moving"),
+            "fall_reported": reported[0] if reported else "",
+            "impact_speed": float(speed_now[before]) if touching.size else math.nan,
+            "contacts": int(sum(1 for e in log.events if e[2].startswith("contact:"))),
+            "peak_contact_force_n": float(log.contact[:, 0].max()),
+            "max_penetration_m": float(log.contact[:, 1].max()),
+            "peak_lean_deg": float(np.degrees(np.max(log.lean()))),
+            "closest_ball_to_wall_m": float(WALL_X - np.max(log.truth["x"])),
+            "final_mode": log.mode[-1], "finite": bool(finite), "log": log}
+
+
+# ------------------------------------------------------------------------------ shoves, kicks
+#: (name, force N, duration s, height m): shoves at the shoulder, kicks at the ball
+PUSHES = (("soft shove at the shoulder", 30.0, 0.2, 1.3), ("hard shove at the shoulder", 60.0, 0.2, 1.3),
+          ("soft kick at the ball", 400.0, 0.1, -0.05), ("hard kick at the ball", 1000.0, 0.3, -0.05))
+
+
+def shove_and_kick(pushes=PUSHES, seed: int = 0, settle: float = 6.0) -> list[dict]:
+    """Each push (along +x) on the robot keeping station: whether intent detection read
+    it as a hard push (the station moved to where the robot stopped) or kept station,
+    with the peak ball speed and lean, the distance the station moved and where the
+    ball ended from the first station point."""
+    out = []
+    for name, force, duration, height in pushes:
+        loop = _loop(seed)
+        loop.run_until(1.0, [(0.5, Mode("station_keep"))])
+        first = loop.stack.outer.loop.station.copy()
+        loop.run_until(1.0 + duration + settle, [(1.0, Push(force, 0.0, duration, height))])
+        log = loop.log()
+        after = log.window(1.0, math.inf)
+        station = loop.stack.outer.loop.station
+        end = np.array([log.estimate["x"][-1], log.estimate["y"][-1]])
+        out.append({"push": name, "force_n": force, "duration_s": duration, "height_m": height,
+                    "hard_push_detected": any("hard push" in e[2] for e in log.events),
+                    "station_moved_m": float(np.hypot(*(station - first))),
+                    "final_distance_from_first_station_m": float(np.hypot(*(end - first))),
+                    "final_distance_from_station_m": float(np.hypot(*(end - station))),
+                    "peak_speed": float(np.max(np.hypot(log.truth["vx"][after], log.truth["vy"][after]))),
+                    "peak_lean_deg": float(np.degrees(np.max(log.lean()[after]))),
+                    "fallen": log.fallen})
+    return out

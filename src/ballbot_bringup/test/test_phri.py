@@ -45,3 +45,31 @@ def test_station_keeping_on_a_4_deg_ramp():
     assert r["lean_from_vertical_deg"] == pytest.approx(r["static_lean_deg"], abs=0.05)
     assert r["lean_bias_deg"] == pytest.approx(r["static_lean_deg"], abs=0.1)
     assert any("4.0 deg" in e[2] or "4.1 deg" in e[2] for e in r["events"])
+
+
+def test_driving_into_a_wall_at_half_a_metre_per_second_recovers():
+    r = phri.wall(0.5)
+    assert r["finite"]                                           # no NaN, no crash
+    assert r["contacts"] >= 1 and r["impact_speed"] > 0.4
+    assert r["max_penetration_m"] < 0.03 and r["peak_contact_force_n"] > 100.0
+    assert r["closest_ball_to_wall_m"] > 0.15                    # the body stopped it
+    assert r["outcome"] in ("recovered", "fallen")
+    if r["outcome"] == "fallen":                                 # then it says so
+        assert "fallen" in r["fall_reported"]
+    else:
+        assert r["final_mode"] == "balance"
+
+
+def test_shoves_at_the_shoulder_and_kicks_at_the_ball_are_read_by_their_strength():
+    results = {r["push"]: r for r in phri.shove_and_kick()}
+    for name, r in results.items():
+        assert not r["fallen"], name
+        hard = name.startswith("hard")
+        assert r["hard_push_detected"] == hard, name
+        if hard:                                                 # moved on: a new station
+            assert r["station_moved_m"] > 0.1 and r["final_distance_from_station_m"] < 0.03
+        else:                                                    # kept its station
+            assert r["station_moved_m"] == 0.0 and r["final_distance_from_first_station_m"] < 0.03
+    # the same kind of push means more at the shoulder than at the ball
+    assert results["soft shove at the shoulder"]["peak_lean_deg"] > \
+        results["soft kick at the ball"]["peak_lean_deg"]

@@ -21,6 +21,7 @@ __all__ = ["Robot", "load_robot"]
 class Robot:
     body_radius: float          # m, the footprint radius of the cylindrical body
     body_height: float          # m, top of the body above the floor
+    body_bottom: float          # m above the ball centre: the body shell's lower edge
     legs: LegGeometry
     imu_height: float           # m above the ball centre on the body axis
     laser_height: float         # m above the floor
@@ -58,11 +59,15 @@ def load_robot(model: str = "ballbot_3d") -> Robot:
                        _number(data, "legs.attach_height"), _number(data, "legs.splay"),
                        _number(data, "legs.max_length"), r)
     limits = [_numbers(data, f"arms.{side}", 4) for side in ("lower", "upper")]
-    robot = Robot(_number(data, "body.radius"), _number(data, "body.height"), legs,
+    robot = Robot(_number(data, "body.radius"), _number(data, "body.height"),
+                  _number(data, "body.bottom"), legs,
                   _number(data, "imu.height"), _number(data, "laser.height"),
                   _number(data, "laser.forward"), r, _number(data, "drive.max_current"),
                   _number(data, "yaw.max_torque"), _number(data, "legs.max_speed"),
                   _number(data, "legs.stall_force"), *limits, _number(data, "arms.max_torque"))
+    if not 0.0 <= robot.body_bottom < robot.body_height - r:
+        raise ValueError("ballbot_dynamics/config/robot.yaml: body.bottom must lie between the "
+                         "ball centre and the body top")
     for name in ("body_radius", "body_height", "imu_height", "laser_height", "drive_max_current",
                  "yaw_max_torque", "leg_max_speed", "leg_stall_force", "arm_max_torque"):
         if getattr(robot, name) <= 0.0:

@@ -8,6 +8,8 @@
 body:
   radius: 0.184                # m, body cylinder radius (0.368 m diameter, thesis 3.2)
   height: 1.5                  # m, body top above the floor (about 1.5 m tall)
+  bottom: 0.106                # m above the ball centre, the body shell's lower edge (assumed: the
+                               # ball's top; below it the ball is what touches an obstacle)
 drive:
   max_current: 20.0            # A, per roller motor amplifier limit (assumed)
 yaw:

@@ -5,11 +5,15 @@ State X = [q (n), qd (n), psi, psid, s (3)]: the model's coordinates and rates, 
 body yaw psi relative to the drive unit and its rate, the three leg positions.
 Constants K (hardware numbers, an input so that one compiled step serves every
 configuration of a model): see ``Plant.constants``.
-Input P = [u (m), Q_b (n), tau_yaw, v_leg (3), F (3), h]:
+Input P = [u (m), Q_b (n), tau_yaw, v_leg (3), F (3), h (, contact slots)]:
   u      the model's actuated generalized forces (ball drive J^T tau, arm torques);
   Q_b    further generalized forces computed outside (the drive's body-row reaction);
   tau_yaw yaw motor torque (N m); v_leg leg screw speed commands (m/s);
-  F, h   a disturbance force (N, drive-unit frame) at height h (m) on the body axis.
+  F, h   a disturbance force (N, drive-unit frame) at height h (m) on the body axis
+         (h < 0: a kick at the ball, on its surface |h| below its centre);
+  slots  with ``contacts``: ``contacts.SLOTS`` contact planes of ``contacts.SLOT_SIZE``
+         numbers each (``contacts.py``), and the step's output ``contact`` gives each
+         slot's force on the robot (N, drive-unit frame) and penetration (m).
 
 Dynamics (all generalized forces enter through the model's own mass matrix):
 
@@ -25,6 +29,14 @@ Dynamics (all generalized forces enter through the model's own mass matrix):
   spring force reaches the stall force while extending); through psi they also give a
   yaw torque. Ball casters: no horizontal hoof forces.
 * Q_lim: joint-limit stops (spring-damper beyond a limit) on the arm joints.
+* Q_o = sum_slots J_o^T F_o: obstacle contacts (the plant built with ``contacts``): per
+  plane n . p = d0 (drive-unit frame) the robot's surface point p nearest it (the ball's
+  p = c - r n, the body's p = a(h) - R n with a(h) the axis point at height h) penetrates
+  by pen = d0 - (n . p); F_o = F_n n + F_t, F_n = max(0, k pen + c pen') while pen > 0,
+  F_t = -mu F_n v_t / sqrt(|v_t|^2 + eps^2) with v_t the sliding velocity of p relative to
+  the obstacle; J_o maps the rates to p's velocity: the ball's surface point rolls with
+  the ball (w = (-y', x', 0) / r), the body's is a point of the body (with its yaw, so
+  friction also turns the body).
 * Q_g = J_m(q)^T dg: an inclined floor (``floor.py``): gravity in the drive-unit frame
   differs from the model's (0, 0, -g) by the uniform field dg; J_m is the Jacobian of
   the model's mass moment sum m_i p_i (``Model.f_mass_moment``). Zero on a flat floor.
@@ -47,6 +59,8 @@ from ballbot_dynamics.kinematics import body_rotation
 from ballbot_dynamics.lagrange import spd_solve
 
 from ballbot_dynamics.legs import LegGeometry, hoof_heights_expr
+
+from .contacts import SLOT_SIZE, SLOTS
 
 __all__ = ["PlantConfig", "Plant", "rz_sym"]
 
@@ -71,13 +85,20 @@ class PlantConfig:
     arm_limit_stiffness: float    # N m/rad
     arm_limit_damping: float      # N m s/rad
     gravity_change: tuple = (0.0, 0.0, 0.0)   # m/s^2, drive-unit frame: the floor's incline
+    contact_stiffness: float = 0.0    # N/m, obstacle contact spring (``contacts``)
+    contact_damping: float = 0.0      # N s/m
+    contact_friction: float = 0.0     # Coulomb coefficient
+    contact_smoothing: float = 0.01   # m/s
+    body_radius: float = 0.0          # m, the body cylinder's
 
 
 class Plant:
     """Layout of X and P and the compiled step X_next, N, heights = step(X, P)."""
 
-    def __init__(self, model, legs: LegGeometry, config: PlantConfig, dt: float):
+    def __init__(self, model, legs: LegGeometry, config: PlantConfig, dt: float,
+                 contacts: bool = False):
         self.model = model
+        self.contacts = bool(contacts)
         self.legs = legs
         self.config = config
         self.dt = float(dt)
@@ -100,14 +121,19 @@ class Plant:
         self.sl_vleg = slice(m + n + 1, m + n + 4)
         self.sl_force = slice(m + n + 4, m + n + 7)
         self.i_height = m + n + 7
-        self.np_ = m + n + 8
-        self.nk = 8 + 2 * max(len(self.arm_idx), 1) + 3
+        self.sl_slots = slice(m + n + 8, m + n + 8 + (SLOTS * SLOT_SIZE if contacts else 0))
+        self.np_ = self.sl_slots.stop
+        self.i_dg = 8 + 2 * max(len(self.arm_idx), 1)
+        self.i_contact = self.i_dg + 3                 # k_c, c_c, mu, eps, R_body
+        self.nk = self.i_contact + 5
         self.constants = self._constants()
         self.function = self._build()
         self._fast = FastFunction(self.function)
         # lean direct evaluation for the hot loop (the FastFunction checks every call)
         self._in = [np.zeros(self.nx), np.zeros(self.np_), self.constants.copy()]
         self._out = [np.zeros(self.nx), np.zeros(3), np.zeros(3)]
+        if contacts:
+            self._out.append(np.zeros(SLOTS * 4))
         self._buf, self._eval = self.function.buffer()
         for i, a in enumerate(self._in):
             self._buf.set_arg(i, memoryview(a))
@@ -116,7 +142,7 @@ class Plant:
 
     def _constants(self) -> np.ndarray:
         """K = [k_leg, c_leg, F_stall, D_yv, D_yc, eps_yaw, k_lim, c_lim, lower..., upper...,
-        dg (3)]."""
+        dg (3), k_c, c_c, mu, eps, R_body]."""
         c = self.config
         na = max(len(self.arm_idx), 1)
         lower = list(c.arm_lower)[:len(self.arm_idx)] or [0.0]
@@ -125,7 +151,10 @@ class Plant:
             raise ValueError("yaw smoothing must be > 0")
         K = [c.leg_stiffness, c.leg_damping, c.leg_stall_force, c.yaw_viscous, c.yaw_coulomb,
              c.yaw_smoothing, c.arm_limit_stiffness, c.arm_limit_damping, *lower, *upper,
-             *c.gravity_change]
+             *c.gravity_change, c.contact_stiffness, c.contact_damping, c.contact_friction,
+             c.contact_smoothing, c.body_radius]
+        if self.contacts and c.contact_smoothing <= 0:
+            raise ValueError("contact friction smoothing must be > 0")
         assert len(K) == self.nk
         return np.asarray(K, float)
 
@@ -167,11 +196,21 @@ class Plant:
         N = contact(sdot)
         dh_dq = ca.jacobian(heights, ca.vertcat(q, psi))      # (3, n + 1)
         Qc = ca.mtimes(dh_dq.T, N)
-        # Disturbance at the body point on the axis at height h
+        # Disturbance: at the body point on the axis at height h > 0; at h < 0 a kick at
+        # the ball, on its surface facing the force, |h| below its centre (a point of the
+        # rolling ball: its velocity is linear in qd, so dv/dqd^T F is the virtual work's)
         center = ca.vertcat(model.f_position(q), 0)
-        point = center + ca.mtimes(R, ca.vertcat(0, 0, P[self.i_height]))
-        Jp = ca.jacobian(point, q)
-        Qd = ca.mtimes(Jp.T, P[self.sl_force])
+        force, h = P[self.sl_force], P[self.i_height]
+        point = center + ca.mtimes(R, ca.vertcat(0, 0, h))
+        Q_body = ca.mtimes(ca.jacobian(point, q).T, force)
+        r = float(model.params["r"])
+        vc = ca.jtimes(center, q, qd)
+        w_ball = ca.vertcat(-vc[1] / r, vc[0] / r, 0)
+        side = -force / (ca.norm_2(force) + 1e-12)
+        arm = ca.sqrt(ca.fmax(r * r - h * h, 0)) * side + ca.vertcat(0, 0, h)
+        v_kick = vc + ca.cross(w_ball, arm)
+        Q_ball = ca.mtimes(ca.jacobian(v_kick, qd).T, force)
+        Qd = ca.if_else(h < 0, Q_ball, Q_body)
         # Arm joint limits
         Qlim = ca.SX.zeros(n)
         for k, i in enumerate(self.arm_idx):
@@ -181,18 +220,70 @@ class Plant:
             under = ca.if_else(a < lo, -k_lim * (a - lo) - c_lim * ad, 0)
             Qlim[i] = over + under
         # An inclined floor: the uniform field dg on every mass
-        dg = K[8 + 2 * max(na, 1):8 + 2 * max(na, 1) + 3]
+        dg = K[self.i_dg:self.i_dg + 3]
         Qg = ca.mtimes(ca.jacobian(model.f_mass_moment(q), q).T, dg)
-        Qext = P[self.sl_qb] + Qc[:n] + Qd + Qlim + Qg
+        Qo, contact = self._obstacle_forces(X, P, K, center, R) if self.contacts else (
+            ca.SX.zeros(n + 1), ca.SX.zeros(0))
+        Qext = P[self.sl_qb] + Qc[:n] + Qd + Qlim + Qg + Qo[:n]
         fd = model.f_forward_dynamics_friction if self.config.friction else model.f_forward_dynamics
         qdd = fd(q, qd, u) + spd_solve(model.f_mass_matrix(q), Qext)
         izz = float(model.params["I_zz"])
         yaw_friction = d_yv * psid + d_yc * ca.tanh(psid / eps_yaw)
-        psidd = (P[self.i_tau_yaw] + Qc[n] - yaw_friction) / izz
-        return qdd, psidd, sdot, N, heights
+        psidd = (P[self.i_tau_yaw] + Qc[n] + Qo[n] - yaw_friction) / izz
+        return qdd, psidd, sdot, N, heights, contact
+
+    def _body_point_function(self) -> ca.Function:
+        """(q, psi, o) -> (p, dp/d[q, psi]): the body point at o (body frame, from the
+        ball centre); o is an input, so the Jacobian is that of a point of the body."""
+        n = self.n
+        q, psi, o = ca.SX.sym("q", n), ca.SX.sym("psi"), ca.SX.sym("o", 3)
+        Rb = ca.mtimes(body_rotation(q[self.i_phi_x], q[self.i_phi_y]), rz_sym(psi))
+        p = ca.vertcat(self.model.f_position(q), 0) + ca.mtimes(Rb, o)
+        return ca.Function("body_point", [q, psi, o], [p, ca.jacobian(p, ca.vertcat(q, psi))])
+
+    def _obstacle_forces(self, X, P, K, center, R):
+        """(generalized forces on [q, psi] (n + 1), per slot [F (3), pen]) of the contact
+        planes (module doc)."""
+        n = self.n
+        q, qd = X[self.sl_q], X[self.sl_qd]
+        psi, psid = X[self.i_psi], X[self.i_psid]
+        k_c, c_c, mu, eps, R_body = (K[self.i_contact + i] for i in range(5))
+        r = float(self.model.params["r"])
+        rates = ca.vertcat(qd, psid)
+        # the ball's surface points roll with the ball: w = (-y', x', 0) / r
+        vc = ca.jtimes(center, q, qd)
+        w_ball = ca.vertcat(-vc[1] / r, vc[0] / r, 0)
+        Rb = ca.mtimes(R, rz_sym(psi))
+        body_point = self._body_point_function()
+        Q = ca.SX.zeros(n + 1)
+        out = []
+        slots = P[self.sl_slots]
+        for i in range(SLOTS):
+            active, is_body, h, nx, ny, d0, vox, voy = (slots[i * SLOT_SIZE + j] for j in range(SLOT_SIZE))
+            normal = ca.vertcat(nx, ny, 0)
+            axis = center + ca.mtimes(R, ca.vertcat(0, 0, h))
+            # body: a point of the body; ball: a point of the rolling ball
+            p_body = axis - R_body * normal
+            o = ca.mtimes(Rb.T, p_body - center)
+            _, J_body = body_point(q, psi, o)
+            v_body = ca.mtimes(J_body, rates)
+            v_ball = vc + ca.cross(w_ball, -r * normal)
+            J_ball = ca.horzcat(ca.jacobian(v_ball, qd), ca.SX.zeros(3, 1))
+            point = ca.if_else(is_body > 0.5, p_body, center - r * normal)
+            v = ca.if_else(is_body > 0.5, v_body, v_ball)
+            J = ca.if_else(is_body > 0.5, J_body, J_ball)
+            pen = d0 - ca.dot(normal, point)
+            v_rel = v - ca.vertcat(vox, voy, 0)
+            v_n = ca.dot(normal, v_rel)
+            F_n = ca.if_else(ca.logic_and(active > 0.5, pen > 0), ca.fmax(0, k_c * pen - c_c * v_n), 0)
+            v_t = v_rel - v_n * normal
+            F = F_n * normal - mu * F_n * v_t / ca.sqrt(ca.dot(v_t, v_t) + eps * eps)
+            Q = Q + ca.mtimes(J.T, F)
+            out.append(ca.vertcat(F, ca.fmax(pen, 0) * (active > 0.5)))
+        return Q, ca.vertcat(*out)
 
     def _rhs(self, X, P, K):
-        qdd, psidd, sdot, _, _ = self._forces_fn(X, P, K)
+        qdd, psidd, sdot, _, _, _ = self._forces_fn(X, P, K)
         return ca.vertcat(X[self.sl_qd], qdd, X[self.i_psid], psidd, sdot)
 
     def _build(self) -> ca.Function:
@@ -210,19 +301,28 @@ class Plant:
         Xn = X + (h / 6.0) * (k1 + 2 * k2 + 2 * k3 + k4)
         s = ca.fmin(ca.fmax(Xn[self.sl_s], 0), self.legs.max_length)
         Xn = ca.vertcat(Xn[:self.sl_s.start], s)
-        _, _, _, N, heights = self._forces_fn(X, P, K)
+        _, _, _, N, heights, contact = self._forces_fn(X, P, K)
         cse = getattr(ca, "cse", lambda e: e)
-        tag = f"{self.model.name}_plant_{int(round(h * 1e9))}ns_{'fr' if self.config.friction else 'nofr'}"
-        f = ca.Function(tag, [X, P, K], [cse(ca.densify(Xn)), cse(ca.densify(N)),
-                                         cse(ca.densify(heights))],
-                        ["X", "P", "K"], ["X_next", "N", "heights"])
-        return compiled(f)
+        tag = (f"{self.model.name}_plant_{int(round(h * 1e9))}ns_"
+               f"{'fr' if self.config.friction else 'nofr'}{'_contacts' if self.contacts else ''}")
+        outputs = [cse(ca.densify(Xn)), cse(ca.densify(N)), cse(ca.densify(heights))]
+        names = ["X_next", "N", "heights"]
+        if self.contacts:
+            outputs.append(cse(ca.densify(contact)))
+            names.append("contact")
+        return compiled(ca.Function(tag, [X, P, K], outputs, ["X", "P", "K"], names))
 
     def set_gravity_change(self, dg) -> None:
         """The floor's uniform field dg (m/s^2, drive-unit frame) from the next step."""
         dg = np.asarray(dg, dtype=float).reshape(3)
-        self.constants[-3:] = dg
-        self._in[2][-3:] = dg
+        self.constants[self.i_dg:self.i_dg + 3] = dg
+        self._in[2][self.i_dg:self.i_dg + 3] = dg
+
+    @property
+    def contact_output(self) -> np.ndarray:
+        """(SLOTS, 4): each slot's force (N, drive-unit frame) and penetration (m) at the
+        start of the last step (contact plant only)."""
+        return self._out[3].reshape(-1, 4).copy()
 
     def step(self, X: np.ndarray, P: np.ndarray):
         """(X_next, N (3,), hoof heights (3,) at X); fresh arrays."""

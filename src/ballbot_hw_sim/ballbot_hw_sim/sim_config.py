@@ -15,6 +15,7 @@ from typing import Any, Mapping
 
 from ballbot_dynamics.config import ParameterError, build, node_defaults
 
+from .contacts import ContactConfig
 from .laser import LaserConfig
 from .sensors import ImuConfig
 
@@ -107,6 +108,7 @@ class SimConfig:
     arms: ArmJointConfig
     safety: SafetyConfig
     disturbance: DisturbanceLimits
+    contacts: ContactConfig
     imu: ImuConfig
     encoders: EncoderConfig
     laser: LaserConfig
@@ -132,6 +134,11 @@ class SimConfig:
             fail("laser.angle_max", "must exceed laser.angle_min")
         if not 0 < self.safety.fall_angle < math.pi / 2:
             fail("safety.fall_angle", "must be in (0, pi/2)")
+        c = self.contacts
+        if c.stiffness <= 0 or c.damping < 0 or c.friction < 0 or c.friction_smoothing <= 0 \
+                or c.margin < 0:
+            fail("contacts", "stiffness and friction_smoothing must be > 0, damping, friction "
+                             "and margin >= 0")
         if not 0.0 <= self.floor.incline <= math.radians(5.0) + 1e-12:
             fail("floor.incline", f"must be in [0, 5 deg] (rad), got {self.floor.incline!r}")
         for name in ("orientation_bias", "gyro_bias", "accel_bias"):

@@ -44,6 +44,7 @@ from ballbot_dynamics.fastcall import FastFunction
 from ballbot_dynamics.kinematics import body_angular_velocity, body_rotation
 from ballbot_dynamics.robot import Robot, load_robot
 
+from .contacts import SLOT_SIZE, SLOTS, ContactFinder, ContactPlane, slots_array
 from .floor import Floor
 from .laser import Laser
 from .maps import OccupancyMap, load_map
@@ -125,8 +126,18 @@ class Simulator:
             leg_damping=cfg.legs.damping, leg_stall_force=self.robot.leg_stall_force,
             arm_lower=self.robot.arm_lower, arm_upper=self.robot.arm_upper,
             arm_limit_stiffness=cfg.arms.limit_stiffness,
-            arm_limit_damping=cfg.arms.limit_damping)
+            arm_limit_damping=cfg.arms.limit_damping,
+            contact_stiffness=cfg.contacts.stiffness, contact_damping=cfg.contacts.damping,
+            contact_friction=cfg.contacts.friction,
+            contact_smoothing=cfg.contacts.friction_smoothing,
+            body_radius=self.robot.body_radius)
+        self._plant_config = plant_cfg
         self.plant = Plant(self.model, self.leg_geometry, plant_cfg, self.dt)
+        self._contact_plant: Plant | None = None       # built the first time an obstacle is near
+        r = float(self.model.params["r"])
+        self.contact_finder = ContactFinder(
+            grid, r, self.robot.body_radius, self.robot.body_bottom,
+            self.robot.body_height - r, cfg.contacts.margin) if cfg.contacts.enabled else None
         self._build_sensor_function()
 
         self.imu = ImuModel(cfg.imu)
@@ -244,7 +255,9 @@ class Simulator:
         # gravity in this drive-unit frame: the plant's uniform field, the sensors' g,
         # the vertical the fall and lean are measured from, the IMU's world rotation
         self.gravity = self.floor.gravity(self.yaw0)
-        self.plant.set_gravity_change(self.floor.gravity_change(self.yaw0))
+        for plant in (self.plant, getattr(self, "_contact_plant", None)):
+            if plant is not None:
+                plant.set_gravity_change(self.floor.gravity_change(self.yaw0))
         self._up = self.floor.up(self.yaw0)
         self._R_wd = self.floor.world_rotation(self.yaw0)
         self.qdd = np.zeros(n)
@@ -263,6 +276,10 @@ class Simulator:
         self.push_force_map = (0.0, 0.0)  # N, the same push in the map frame (reported)
         self.push_height = 0.0
         self.push_ticks_left = 0
+        self.contact_planes: list[ContactPlane] = []
+        self.contacts: list[dict] = []      # the contact forces of the last physics step (map frame)
+        self._slots = None
+        self._touching: set = set()
         self.N, self.heights = np.zeros(3), np.zeros(3)
         _, self.N, self.heights = self.plant.step(self.X, self._input_vector(np.zeros(self.model.m),
                                                                                np.zeros(self.model.n)))
@@ -422,10 +439,12 @@ class Simulator:
 
     def apply_disturbance(self, force_x: float, force_y: float, duration: float,
                           height: float = 0.0) -> CommandResult:
-        """Push the body with (force_x, force_y) N (map frame) for ``duration`` s.
+        """Push the robot with (force_x, force_y) N (map frame) for ``duration`` s.
 
-        ``height``: m above the ball centre along the body axis, 0 = the body CoM
-        height ``l``. Starts with the next physics step; replaces an active push.
+        ``height``: m above the ball centre along the body axis (a shove; 0 = the body
+        CoM height ``l``), or below 0, down to -r: a kick at the ball, on its surface
+        facing the force, that far below its centre. Starts with the next physics step;
+        replaces an active push.
         """
         if not _finite([force_x, force_y, duration, height]):
             return CommandResult(False, message="apply_disturbance: values must be finite")
@@ -436,21 +455,25 @@ class Simulator:
         if not 0.0 < duration <= limits.max_duration:
             return CommandResult(False, message=f"apply_disturbance: duration must be in "
                                                 f"(0, {limits.max_duration:g}] s")
-        if not 0.0 <= height <= limits.max_height:
+        r = float(self.params["r"])
+        if not -r <= height <= limits.max_height:
             return CommandResult(False, message=f"apply_disturbance: height must be in "
-                                                f"[0, {limits.max_height:g}] m")
+                                                f"[{-r:g}, {limits.max_height:g}] m (below 0: "
+                                                f"a kick at the ball)")
         if self.fallen:
             return CommandResult(False, message="apply_disturbance: the robot has fallen (reset it)")
         ticks = max(1, int(round(duration * self.physics_rate)))
         c, s = math.cos(self.yaw0), math.sin(self.yaw0)
         # map frame -> drive-unit frame
         self.push_force = np.array([c * force_x + s * force_y, -s * force_x + c * force_y, 0.0])
-        self.push_height = float(height) if height > 0.0 else float(self.params["l"])
+        self.push_height = float(height) if height != 0.0 else float(self.params["l"])
         self.push_force_map = (float(force_x), float(force_y))
         replaced = self.push_ticks_left > 0
         self.push_ticks_left = ticks
+        where = (f"the ball, {-height:g} m below its centre" if height < 0 else
+                 f"{self.push_height:g} m above the ball centre")
         return CommandResult(True, message=f"pushing ({force_x:g}, {force_y:g}) N for "
-                                           f"{ticks * self.dt:g} s at {self.push_height:g} m"
+                                           f"{ticks * self.dt:g} s at {where}"
                                            + (" (replaced the active push)" if replaced else ""))
 
     def set_obstacles(self, obstacles: Sequence[Obstacle]) -> CommandResult:
@@ -500,11 +523,19 @@ class Simulator:
         u = u.copy()
         if self.has_arms:
             u[self.arm_u_idx] = arm
+        if self.contact_finder is not None and self.tick % self.substeps == 0:
+            self._find_contacts()
         P = self._input_vector(u, qb)
         X = self.X
         qd_before = X[pl.sl_qd].copy()
         psid_before = X[pl.i_psid]
-        X, self.N, self.heights = pl.step(X, P)
+        if self._slots is not None:
+            pl = self._contact_plant
+            X, self.N, self.heights = pl.step(X, np.concatenate([P, self._slots]))
+            self._record_contacts(pl.contact_output)
+            self._advance_planes()
+        else:
+            X, self.N, self.heights = pl.step(X, P)
         self.X = X
         self.qdd = (X[pl.sl_qd] - qd_before) * self.physics_rate
         self.psidd = (X[pl.i_psid] - psid_before) * self.physics_rate
@@ -521,6 +552,84 @@ class Simulator:
             self.events.append(("error", f"fallen: body lean {math.degrees(self.lean_angle()):.1f} "
                                          f"deg beyond {math.degrees(self.config.safety.fall_angle):.1f} "
                                          f"deg at t = {self.time:.3f} s; motors off"))
+
+    # -- obstacle contacts (contacts.py) --------------------------------------------
+    def _find_contacts(self) -> None:
+        """Contact planes for this control period, in the drive-unit frame (or none)."""
+        pl = self.plant
+        q = self.q
+        r = float(self.params["r"])
+        center = self._to_map(*self.model.position(q))
+        R = self._body_rotation(q[pl.i_phi_x], q[pl.i_phi_y])
+        axis = R[:2, 2]
+        ends = [self._to_map(*(np.asarray(self.model.position(q)) + h * axis))
+                for h in (self.robot.body_bottom, self.robot.body_height - r)]
+        t = self.time
+        obs = self.obstacles
+        ids = {"circles": [o.id for o in obs.obstacles if o.shape == 0],
+               "boxes": [o.id for o in obs.obstacles if o.shape == 1]}
+        vel = {"circles": [(o.vx, o.vy) for o in obs.obstacles if o.shape == 0],
+               "boxes": [(o.vx, o.vy) for o in obs.obstacles if o.shape == 1]}
+        boxes = np.array([(x, y, yaw, 0.5 * sx, 0.5 * sy) for x, y, yaw, sx, sy in obs.boxes(t)],
+                         float).reshape(-1, 5)
+        planes = self.contact_finder.candidates(center, ends[0], ends[1], obs.circles(t), boxes,
+                                                ids["circles"], ids["boxes"], vel["circles"],
+                                                vel["boxes"])
+        self.contact_planes = planes
+        if not planes:
+            self._slots = None
+            self.contacts = []
+            self._report_touching(set())
+            return
+        if self._contact_plant is None:
+            self._contact_plant = Plant(self.model, self.leg_geometry, self._plant_config,
+                                        self.dt, contacts=True)
+            self._contact_plant.set_gravity_change(self.floor.gravity_change(self.yaw0))
+        self._slots = slots_array(planes, self.x0, self.y0, self.yaw0)
+
+    @staticmethod
+    def _body_rotation(phi_x: float, phi_y: float) -> np.ndarray:
+        cx, sx, cy, sy = math.cos(phi_x), math.sin(phi_x), math.cos(phi_y), math.sin(phi_y)
+        return np.array([[cy, sy * sx, sy * cx], [0.0, cx, -sx], [-sy, cy * sx, cy * cx]])
+
+    def _advance_planes(self) -> None:
+        """Moving obstacles: their planes move on by one physics step."""
+        slots = self._slots.reshape(SLOTS, SLOT_SIZE)
+        slots[:, 5] += (slots[:, 3] * slots[:, 6] + slots[:, 4] * slots[:, 7]) * self.dt
+
+    def _record_contacts(self, output: np.ndarray) -> None:
+        """The forces of the step (drive frame) as map-frame contacts; events on touch."""
+        c, s = math.cos(self.yaw0), math.sin(self.yaw0)
+        r = float(self.params["r"])
+        q = self.q
+        center = np.asarray(self.model.position(q), float)
+        axis = self._body_rotation(q[self.plant.i_phi_x], q[self.plant.i_phi_y])[:, 2]
+        contacts = []
+        for plane, (fx, fy, fz, pen) in zip(self.contact_planes, output):
+            if pen <= 0.0:
+                continue
+            n = plane.normal
+            if plane.part == "ball":
+                px, py, pz = *(np.array(self._to_map(*center)) - r * n), r
+            else:
+                a = center + plane.height * axis[:2]
+                px, py = np.array(self._to_map(*a)) - self.robot.body_radius * n
+                pz = r + plane.height * axis[2]
+            contacts.append({"part": plane.part, "obstacle": plane.obstacle,
+                             "point": (float(px), float(py), float(pz)),
+                             "normal": (float(n[0]), float(n[1])), "penetration": float(pen),
+                             "force": (float(c * fx - s * fy), float(s * fx + c * fy), float(fz))})
+        self.contacts = contacts
+        self._report_touching({(k["part"], k["obstacle"]) for k in contacts})
+
+    def _report_touching(self, touching: set) -> None:
+        for part, obstacle in sorted(touching - self._touching):
+            _, v, _ = self.ball_motion()
+            self._event("info", f"contact: {part} touches {obstacle} at t = {self.time:.3f} s "
+                                f"(ball speed {math.hypot(*v):.2f} m/s)")
+        for part, obstacle in sorted(self._touching - touching):
+            self._event("info", f"contact ended: {part} and {obstacle} at t = {self.time:.3f} s")
+        self._touching = touching
 
     def _drive_generalized_forces(self, currents) -> tuple[np.ndarray, np.ndarray]:
         """(u, Q_b) of the four-roller drive (ballbot_dynamics.drive) at the current body

@@ -53,6 +53,13 @@ hw_sim:
       max_force: 1000.0          # N, largest accepted push
       max_duration: 10.0         # s
       max_height: 1.5            # m above the ball centre (body about 1.5 m tall)
+    contacts:                    # the body and ball against the map's walls and the dynamic obstacles (contacts.py)
+      enabled: true
+      stiffness: 100000.0        # N/m, contact spring (2.3 cm at 1 m/s for the whole robot)
+      damping: 1000.0            # N s/m, contact damper, only while penetrating (assumed)
+      friction: 0.4              # Coulomb coefficient, body shell / ball coat on a wall (assumed)
+      friction_smoothing: 0.01   # m/s, sliding speed at which friction reaches its Coulomb value
+      margin: 0.05               # m, obstacles this far beyond touching are contact planes for the period
     imu:                         # mounted where the robot description says (robot.yaml)
       orientation_noise: 0.0002  # rad, std of the filtered roll/pitch/yaw
       orientation_bias: [0.0, 0.0, 0.0]   # rad, roll, pitch, yaw

@@ -216,3 +216,27 @@ def test_watchdog_in_real_time_mode(ros):
                  5.0, "watchdog diagnostics")
 
 
+
+
+def test_contacts_with_a_dynamic_obstacle_are_published(ros):
+    from ballbot_msgs.msg import Contacts
+    TrivialController(ros)
+    probe = ros.node("probe_contacts")
+    contacts = Recorder(probe, Contacts, "hw_sim/contacts", 200)
+    clock = Recorder(probe, Clock, "clock", 100)
+    make_sim(ros)
+    ros.wait_for(lambda: clock.last is not None, 20.0, "the simulation to run")
+    # a post rolling into the resting robot (at 0.5, 0.5) from +x at 0.5 m/s
+    post = DynamicObstacle(id="post", shape=DynamicObstacle.CIRCLE, x=0.5 + 0.184 + 0.1 + 0.05,
+                           y=0.5, radius=0.1, vx=-0.5)
+    r = call(ros, probe, SetObstacles, "hw_sim/set_obstacles", SetObstacles.Request(obstacles=[post]))
+    assert r.success, r.message
+    ros.wait_for(lambda: any(m.contacts for m in contacts.msgs), 20.0, "a contact")
+    msg = next(m for m in contacts.msgs if m.contacts)
+    c = msg.contacts[0]
+    assert msg.header.frame_id == "map" and c.obstacle == "post" and c.part == "body"
+    assert c.normal.x == pytest.approx(-1.0, abs=0.05) and c.force.x < 0 and c.penetration > 0
+    assert 0.6 < c.point.x < 0.75 and c.point.z > 0.2
+    # the post taken away: one empty message ends the contact
+    call(ros, probe, SetObstacles, "hw_sim/set_obstacles", SetObstacles.Request(obstacles=[]))
+    ros.wait_for(lambda: contacts.msgs and not contacts.msgs[-1].contacts, 10.0, "contact end")

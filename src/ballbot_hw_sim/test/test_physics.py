@@ -152,7 +152,7 @@ def test_disturbance_validation():
     assert not sim.apply_disturbance(math.nan, 0.0, 0.1).accepted
     assert not sim.apply_disturbance(10.0, 0.0, -1.0).accepted
     assert not sim.apply_disturbance(1e6, 0.0, 0.1).accepted
-    assert not sim.apply_disturbance(10.0, 0.0, 0.1, height=-0.5).accepted
+    assert not sim.apply_disturbance(10.0, 0.0, 0.1, height=-0.5).accepted      # below the ball
     assert sim.apply_disturbance(10.0, 0.0, 0.1).accepted
 
 
@@ -258,3 +258,44 @@ def test_extending_leg_stalls_at_stall_force():
     assert n_end >= 0.9 * stall
     assert sim.status == "ok" and sim.hoof_contact.all()
     assert any("lift off" in text for level, text in sim.take_events() if level == "warn")
+
+
+def test_a_kick_at_the_ball_rolls_it_from_under_the_body_a_shove_tips_the_body():
+    """Motors off, friction off, upright at rest: the same 100 N for 0.05 s at the ball
+    (5 cm below its centre) moves the ball forward and leaves the body leaning back; at
+    the shoulder it tips the body forward. The kick's generalized force is the virtual
+    work of a point of the rolling ball: the ball centre gets (r + h) / r of the force."""
+    def push(height):
+        sim = make(**{"initial.legs_down": False, "friction": False})
+        assert sim.apply_disturbance(100.0, 0.0, 0.05, height).accepted
+        run(sim, 0.05)
+        return sim
+    kick, shove = push(-0.05), push(1.3)
+    pl = kick.plant
+    assert kick.ball_motion()[1][0] > 0.02 and kick.q[pl.i_phi_y] < 0     # ball out in front
+    assert shove.q[pl.i_phi_y] > 0.004                                     # body tipped forward
+    assert abs(kick.q[pl.i_phi_y]) < shove.q[pl.i_phi_y]
+    sim = make(**{"initial.legs_down": False})
+    too_low = sim.apply_disturbance(10.0, 0.0, 0.1, -0.2)
+    assert not too_low.accepted and "kick" in too_low.message
+    assert "the ball" in sim.apply_disturbance(10.0, 0.0, 0.1, -0.05).message
+
+
+def test_kick_generalized_impulse_is_the_rolling_points():
+    """A short kick F at the ball, h below its centre: the generalized impulse is
+    (r + h) F dt on theta_x and on phi_y (the kicked point of the rolling ball moves at
+    (1 + h / r) x'), compared with the same run without the kick."""
+    h, F, dt = -0.05, 80.0, 0.005
+    runs = []
+    for kick in (False, True):
+        sim = make(**{"initial.legs_down": False, "friction": False, "initial.pitch": 0.005})
+        if kick:
+            sim.apply_disturbance(F, 0.0, dt, h)
+        sim.set_ball_currents([0.0] * 4)
+        sim.step_control()
+        runs.append(sim.model.mass_matrix(sim.q) @ sim.qd)
+    dp = runs[1] - runs[0]
+    r = sim.params["r"]
+    expected = np.zeros(sim.model.n)
+    expected[0] = expected[sim.plant.i_phi_y] = (r + h) * F * dt
+    np.testing.assert_allclose(dp, expected, rtol=3e-3, atol=1e-5)

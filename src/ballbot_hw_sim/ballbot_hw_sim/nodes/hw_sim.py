@@ -7,7 +7,10 @@ Publishes (relative names): ``clock``; every control period ``imu/data`` (frame
 ``base_footprint``) and ``ground_truth/state`` (BallbotState, frame ``map``; for
 evaluation only) when someone listens; ``scan`` at ``laser.rate`` (frame ``laser``);
 ``hw_sim/status`` (``ok`` | ``watchdog`` | ``fallen``, transient-local) on change, before
-that tick's sensors; ``hw_sim/disturbance`` (the push being applied); ``diagnostics``.
+that tick's sensors; ``hw_sim/disturbance`` (the push being applied); ``hw_sim/contacts``
+(ballbot_msgs/Contacts, frame ``map``: the body's and the ball's contacts with the map's
+walls and the dynamic obstacles, every period while touching and once empty when it
+ends); ``diagnostics``.
 Subscribes ``ball_motor_cmd``, ``yaw_cmd``, ``leg_cmd``, ``arm_cmd`` (each applied from
 the next period it arrives in; refused and reported when invalid). Services
 ``hw_sim/apply_disturbance``, ``hw_sim/reset``, ``hw_sim/set_obstacles``.
@@ -39,8 +42,8 @@ from __future__ import annotations
 import math
 import time
 
-from ballbot_msgs.msg import (ArmCommand, BallbotState, BallMotorCommand, HoofContacts,
-                              LegCommand, YawCommand)
+from ballbot_msgs.msg import (ArmCommand, BallbotState, BallMotorCommand, Contact, Contacts,
+                              HoofContacts, LegCommand, YawCommand)
 from ballbot_msgs.srv import ApplyDisturbance, ResetSimulation, SetObstacles
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import WrenchStamped
@@ -103,6 +106,12 @@ DESCRIPTIONS = {
     "disturbance.max_force": "N, largest accepted hw_sim/apply_disturbance force",
     "disturbance.max_duration": "s, longest accepted disturbance",
     "disturbance.max_height": "m, highest accepted disturbance point above the ball centre",
+    "contacts.enabled": "the body and the ball collide with the map's walls and the dynamic obstacles (spring-damper with friction; hw_sim/contacts)",
+    "contacts.stiffness": "N/m, obstacle contact spring",
+    "contacts.damping": "N s/m, obstacle contact damper (only while penetrating, never pulling)",
+    "contacts.friction": "Coulomb friction coefficient of the robot on an obstacle",
+    "contacts.friction_smoothing": "m/s, sliding speed at which the friction reaches its Coulomb value",
+    "contacts.margin": "m, obstacles this far beyond touching become contact planes for the control period",
     "imu.orientation_noise": "rad, std of the filtered roll/pitch/yaw",
     "imu.orientation_bias": "rad, bias of roll, pitch, yaw",
     "imu.gyro_noise": "rad/s, std of the body rates",
@@ -137,6 +146,9 @@ VALIDATORS = {
     "safety.fall_angle": lambda v: True if 0 < v < math.pi / 2 else "must be in (0, pi/2)",
     "disturbance.max_force": positive, "disturbance.max_duration": positive,
     "disturbance.max_height": positive,
+    "contacts.stiffness": positive, "contacts.damping": non_negative,
+    "contacts.friction": non_negative, "contacts.friction_smoothing": positive,
+    "contacts.margin": non_negative,
     "imu.orientation_noise": non_negative, "imu.orientation_bias": length(3),
     "imu.gyro_noise": non_negative, "imu.gyro_bias": length(3), "imu.accel_noise": non_negative,
     "imu.accel_bias": length(3),
@@ -194,6 +206,7 @@ class HwSimNode(BallbotNode):
         self.pub_odom = self.create_publisher(Odometry, "ground_truth/odom", qos.CONTROL)
         self.pub_truth = self.create_publisher(BallbotState, "ground_truth/state", qos.CONTROL)
         self.pub_push = self.create_publisher(WrenchStamped, "hw_sim/disturbance", 10)
+        self.pub_contacts = self.create_publisher(Contacts, "hw_sim/contacts", 10)
         self.pub_diag = self.create_publisher(DiagnosticArray, "diagnostics", 10)
         self.create_subscription(BallMotorCommand, "ball_motor_cmd", self._on_ball, qos.CONTROL)
         self.create_subscription(YawCommand, "yaw_cmd", self._on_yaw, qos.CONTROL)
@@ -212,6 +225,7 @@ class HwSimNode(BallbotNode):
         self.last_diag_tick = -10**12
         self.last_status = None
         self.pushing = False
+        self.touching = False                # contacts published last tick
         self.started = False                 # time runs (tick 0 answered, or given up)
         self.tick0_sent: float | None = None  # wall time tick 0 was last sent
         self.in_tick = False                 # publishing a tick: commands arrive inside
@@ -337,9 +351,14 @@ class HwSimNode(BallbotNode):
 
     # -- publishing ---------------------------------------------------------------------
     def _collect_events(self) -> None:
+        """Warnings and errors go to diagnostics; contacts and a fall are also logged."""
         for level, text in self.sim.take_events():
             if level in self.window:
                 self.window[level].append(text)
+            if level == "info":
+                self.get_logger().info(text)
+            elif text.startswith("fallen"):
+                self.get_logger().error(text)
 
     def _publish_tick(self) -> None:
         """The tick's status (if changed), sensors, then what observers take."""
@@ -376,6 +395,7 @@ class HwSimNode(BallbotNode):
         if m.scan is not None:
             self._publish_scan(stamp, m.scan)
         self._publish_push(stamp)
+        self._publish_contacts(stamp)
         period_ticks = int(round(self.p["diagnostics_period"] * sim.control_rate))
         if changed or self.window["error"] or m.tick - self.last_diag_tick >= period_ticks:
             self._publish_diagnostics(stamp)
@@ -501,6 +521,22 @@ class HwSimNode(BallbotNode):
             msg.wrench.force.x, msg.wrench.force.y = self.sim.push_force_map
         self.pub_push.publish(msg)
         self.pushing = active
+
+    def _publish_contacts(self, stamp) -> None:
+        """The contacts every control period while touching, one empty message after."""
+        contacts = self.sim.contacts
+        if not contacts and not self.touching:
+            return
+        msg = Contacts()
+        msg.header.stamp, msg.header.frame_id = stamp, "map"
+        for c in contacts:
+            m = Contact(part=c["part"], obstacle=c["obstacle"], penetration=c["penetration"])
+            m.point.x, m.point.y, m.point.z = c["point"]
+            m.normal.x, m.normal.y = c["normal"]
+            m.force.x, m.force.y, m.force.z = c["force"]
+            msg.contacts.append(m)
+        self.pub_contacts.publish(msg)
+        self.touching = bool(contacts)
 
     # -- services -----------------------------------------------------------------------
     def destroy_node(self):
