@@ -125,20 +125,26 @@ def test_push_changes_horizontal_momentum_by_impulse(height):
     np.testing.assert_allclose(dpgen[sim.plant.i_theta], p["r"] * F_drive * duration, rtol=1e-6)
 
 
+def _generalized_impulse(height, force, dt):
+    """(sim, the change of M qd a push of ``force`` N along x for ``dt`` s at ``height``
+    makes, against the same 5 ms run without it)."""
+    runs = []
+    for push in (False, True):
+        sim = make(**{"initial.legs_down": False, "friction": False, "initial.pitch": 0.005})
+        if push:
+            sim.apply_disturbance(force, 0.0, dt, height)
+        sim.set_ball_currents([0.0] * 4)
+        sim.step_control()                               # 5 ms = the push duration
+        runs.append(sim.model.mass_matrix(sim.q) @ sim.qd)
+    return sim, runs[1] - runs[0]
+
+
 def test_push_generalized_impulse_on_body_rows():
     """For a short push the change of generalized momentum M qd, compared with the same
     run without the push, is J_p^T F dt, J_p the Jacobian of the pushed body point:
     the lever arm (r + h) about the floor contact shows up on the body-angle rows."""
     h, F, dt = 1.0, 80.0, 0.005
-    runs = []
-    for push in (False, True):
-        sim = make(**{"initial.legs_down": False, "friction": False, "initial.pitch": 0.005})
-        if push:
-            sim.apply_disturbance(F, 0.0, dt, h)
-        sim.set_ball_currents([0.0] * 4)
-        sim.step_control()                               # 5 ms = the push duration
-        runs.append(sim.model.mass_matrix(sim.q) @ sim.qd)
-    dp = runs[1] - runs[0]
+    sim, dp = _generalized_impulse(h, F, dt)
     i_phi_y = sim.plant.i_phi_y
     # J_p^T F: x = r (theta_x + phi_y) + h sin(phi_y) at phi_x = 0
     expected = np.zeros(sim.model.n)
@@ -286,15 +292,7 @@ def test_kick_generalized_impulse_is_the_rolling_points():
     (r + h) F dt on theta_x and on phi_y (the kicked point of the rolling ball moves at
     (1 + h / r) x'), compared with the same run without the kick."""
     h, F, dt = -0.05, 80.0, 0.005
-    runs = []
-    for kick in (False, True):
-        sim = make(**{"initial.legs_down": False, "friction": False, "initial.pitch": 0.005})
-        if kick:
-            sim.apply_disturbance(F, 0.0, dt, h)
-        sim.set_ball_currents([0.0] * 4)
-        sim.step_control()
-        runs.append(sim.model.mass_matrix(sim.q) @ sim.qd)
-    dp = runs[1] - runs[0]
+    sim, dp = _generalized_impulse(h, F, dt)
     r = sim.params["r"]
     expected = np.zeros(sim.model.n)
     expected[0] = expected[sim.plant.i_phi_y] = (r + h) * F * dt
