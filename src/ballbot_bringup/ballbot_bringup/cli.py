@@ -111,6 +111,8 @@ DELEGATED = {
                "processes: ./ballbot launch NAME [key:=value ...]", "launch (issue 4)"),
     "bag": ("bag", "rosbag2 (MCAP) record | play | info", "bag record/play/info (issue 7)"),
     "plot": ("plots", "PNG figures from a bag: ./ballbot plot BAG -o DIR", "plot (issue 7)"),
+    "teleop": ("teleop", "keyboard teleoperation on cmd_vel (in a terminal; "
+               "teleop_twist_keyboard's keys)", "teleop (issue 18)"),
 }
 
 
@@ -188,6 +190,8 @@ def build_parser() -> argparse.ArgumentParser:
                         "mass; below 0: a kick at the ball, that far below its centre")
     p.add_argument("--timeout", type=float, default=5.0, help="s to wait for the service")
     p.set_defaults(func=cmd_push)
+
+    sub.add_parser("teleop", help=DELEGATED["teleop"][1], add_help=False)
 
     sub.add_parser("bag", help=DELEGATED["bag"][1], add_help=False)
 
