@@ -99,6 +99,12 @@ OPTIONS: dict[str, Option] = {
                       "layout; nodes of one process hand each other their messages", _compose),
 }
 
+#: simulated s per wall s a recorded lockstep graph runs at most (hw_sim's
+#: ``lockstep_max_rate``; real time): the recorder, another process, takes a few
+#: thousand messages a wall second, what the graph publishes in real time; an
+#: unbounded lockstep graph publishes several times more and the bag would lose some
+RECORDED_LOCKSTEP_RATE = 1.0
+
 #: (package, executable) of the host of composed nodes
 CONTAINER = ("ballbot_bringup", "container")
 
@@ -129,7 +135,8 @@ def _graph(model: str, arms: bool, options: dict[str, Any]) -> list[NodeSpec]:
     controllers = CONTROLLERS + (("arm_controller",) if arms else ())
     nodes = [NodeSpec("ballbot_hw_sim", "hw_sim", {
         "model": model, "map": options["map"], "lockstep": options["lockstep"],
-        "control_rate": rate, "initial.legs_down": options["legs_down"]},
+        "control_rate": rate, "initial.legs_down": options["legs_down"],
+        **({"lockstep_max_rate": RECORDED_LOCKSTEP_RATE} if options["record"] else {})},
         **(hosted if compose == "all" else {}))]
     nodes += [NodeSpec("ballbot_control", exe, {"control_rate": rate, "model": model}, **hosted)
               for exe in controllers]

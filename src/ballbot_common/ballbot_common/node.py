@@ -32,6 +32,7 @@ subscription, a volatile one not a transient-local one (as in DDS). Subscription
 """
 from __future__ import annotations
 
+import copy
 import inspect
 import os
 import threading
@@ -40,7 +41,7 @@ import weakref
 from typing import Any, Callable
 
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from .node_params import declare_from_config
 
@@ -48,6 +49,10 @@ __all__ = ["BallbotNode", "publication_counts", "LocalTopics", "WAIT_ENV"]
 
 WAIT_ENV = "BALLBOT_WAIT_FOR_SUBSCRIBER"
 WAIT_TIMEOUT = 20.0                  # s the first publish waits for the recorder
+#: history a reliable publisher keeps while recording: the recorder is another
+#: (Python) process, and a DDS writer drops what falls out of its history before
+#: every reader has acknowledged it; 1000 is 5 s of a 200 Hz topic
+RECORDING_DEPTH = 1000
 FOREIGN_CHECK_PERIOD = 0.5           # s between graph queries for outside publishers
 _REGISTRIES: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
 
@@ -112,6 +117,20 @@ class LocalTopics:
         """A DDS message on ``topic`` that this process's subscriptions already got
         in-process: the topic's publishers are all here."""
         return self.publishers.get(topic, 0) > 0 and not self.foreign_publishers(node, topic)
+
+
+def _recording_profile(profile):
+    """A reliable volatile ``profile`` with a history deep enough for a recorder
+    (``RECORDING_DEPTH``; depth is not part of QoS matching). Best effort, KEEP_ALL
+    and latched profiles are left as they are: a latched topic's depth is what a late
+    subscriber gets."""
+    if (not isinstance(profile, QoSProfile) or profile.reliability != ReliabilityPolicy.RELIABLE
+            or profile.durability != DurabilityPolicy.VOLATILE
+            or profile.history != HistoryPolicy.KEEP_LAST or profile.depth >= RECORDING_DEPTH):
+        return profile
+    deeper = copy.copy(profile)
+    deeper.depth = RECORDING_DEPTH
+    return deeper
 
 
 class _Publisher:
@@ -194,6 +213,8 @@ class BallbotNode(Node):
 
     # -- publishers and subscriptions -----------------------------------------------
     def create_publisher(self, msg_type, topic, qos_profile, **kwargs):
+        if os.environ.get(WAIT_ENV):
+            qos_profile = _recording_profile(qos_profile)
         pub = super().create_publisher(msg_type, topic, qos_profile, **kwargs)
         if not self._ballbot_ready:
             return pub

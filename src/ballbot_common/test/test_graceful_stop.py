@@ -61,6 +61,21 @@ def test_real_signal_reaches_the_callback_from_a_blocked_main_thread():
     assert signal.getsignal(signal.SIGINT) is before
 
 
+def test_recording_deepens_only_reliable_volatile_histories():
+    """While recording, a reliable writer keeps 5 s of 200 Hz history, so a recorder
+    process that falls behind for a moment loses nothing; latched and best-effort
+    profiles keep their meaning."""
+    from ballbot_common import qos
+    from ballbot_common.node import RECORDING_DEPTH, _recording_profile
+    assert _recording_profile(qos.CONTROL).depth == RECORDING_DEPTH
+    assert _recording_profile(qos.CONTROL).reliability == qos.CONTROL.reliability
+    assert qos.CONTROL.depth == 10                          # the shared profile is untouched
+    assert _recording_profile(qos.SENSOR_LOCKSTEP).depth == RECORDING_DEPTH
+    assert _recording_profile(qos.SENSOR) is qos.SENSOR      # best effort
+    assert _recording_profile(qos.LATCHED) is qos.LATCHED    # a late joiner gets depth 1
+    assert _recording_profile(7) == 7                        # rclpy's depth shorthand
+
+
 def test_ack_budget_is_shared_and_bounded():
     now = [0.0]
     asked = []

@@ -16,6 +16,7 @@ hw_sim:
     real_time_factor: 1.0        # real-time mode: simulated seconds per wall second
     lockstep: false              # advance tick k once the ball command answering tick k arrived
     lockstep_timeout: 2.0        # wall s to wait for that command, then go on with the last one (reported)
+    lockstep_max_rate: 0.0       # lockstep: at most this x real time (0: no limit; a recording sets it)
     start_timeout: 5.0           # wall s time waits at tick 0: for a ball_motor_cmd publisher and the
                                  # start subscribers, then for the answer to tick 0
     start_subscribers: [joint_states]  # topics that need a subscriber before tick 0 (add ground_truth/state to evaluate from the first tick)

@@ -200,6 +200,22 @@ def test_lockstep_runs_with_one_seed_are_identical(ros):
     assert max(abs(x - a[0][1]) for _, x, _, _ in a) > 1e-4      # it did move
 
 
+def test_lockstep_max_rate_bounds_simulated_time(ros):
+    """A recorded lockstep graph runs at most ``lockstep_max_rate`` x real time, yet
+    still tick by tick: each tick waits for its answer."""
+    TrivialController(ros)
+    probe = ros.node("probe_rate")
+    clock = Recorder(probe, Clock, "clock", 100)
+    sim = make_sim(ros, lockstep_max_rate=0.5)
+    ros.wait_for(lambda: sim.started, 20.0, "time to start")
+    wall0, sim0 = time.monotonic(), sim.sim.time
+    time.sleep(1.5)
+    rate = (sim.sim.time - sim0) / (time.monotonic() - wall0)
+    assert 0.35 <= rate <= 0.55, rate
+    assert sim.counts["lockstep_timeouts"] == 0 and sim.counts["late"] == 0
+    assert clock.last is not None
+
+
 def test_watchdog_in_real_time_mode(ros):
     """No ball command publisher at all, real-time mode: the watchdog fires after 50 ms
     of simulated time and shows on hw_sim/status and diagnostics."""

@@ -22,7 +22,10 @@ is integrated with them.
   process fell behind) is a *deadline miss*; both are counted in diagnostics.
 * Lockstep: tick k+1 is integrated once the ball command stamped k has arrived, or
   after ``lockstep_timeout`` wall seconds (then with the last command; counted and
-  reported).
+  reported), and never faster than ``lockstep_max_rate`` simulated seconds per wall
+  second (0: no limit). A recording sets it (``./ballbot launch ... record:=``): a
+  recorder in another process takes a few thousand messages a second, and a lockstep
+  graph in one process publishes many more; beyond that a bag would lose messages.
 * The start, in both modes: time stays at tick 0 until the graph is connected: a
   ``ball_motor_cmd`` publisher and a subscriber on each ``start_subscribers`` topic,
   then the answer to tick 0's sensors (re-sent every 0.1 s: DDS drops what is sent
@@ -37,6 +40,7 @@ commands are there when it is integrated, in real time as in lockstep.
 from __future__ import annotations
 
 import math
+import os
 import time
 
 from ballbot_msgs.msg import (ArmCommand, BallbotState, BallMotorCommand, HoofContacts,
@@ -51,7 +55,7 @@ from sensor_msgs.msg import Imu, JointState, LaserScan
 from std_msgs.msg import String
 
 from ballbot_common import qos
-from ballbot_common.node import BallbotNode
+from ballbot_common.node import WAIT_ENV, BallbotNode
 from ballbot_common.node_main import run
 from ballbot_common.stamps import stamp_ns, to_stamp
 from ballbot_dynamics.config import in_range, length, non_negative, one_of, positive
@@ -73,6 +77,7 @@ DESCRIPTIONS = {
     "real_time_factor": "real-time mode: simulated seconds per wall second",
     "lockstep": "true: advance tick k only once the ball command answering tick k arrived (deterministic, as fast as the controllers answer)",
     "lockstep_timeout": "wall s to wait for a tick's ball command before going on with the last one (counted, reported)",
+    "lockstep_max_rate": "lockstep: at most this many simulated s per wall s (0: as fast as the controllers answer); a recording sets it so the recorder keeps up",
     "start_timeout": "wall s time waits at tick 0 for a ball_motor_cmd publisher, a subscriber on each start_subscribers topic, and the answer to tick 0",
     "start_subscribers": "topics that need a subscriber before tick 0 is published (e.g. ground_truth/state for an evaluation from the first tick)",
     "clock_rate": "Hz of simulated time at which clock is published (0 = every control period); "
@@ -125,7 +130,7 @@ VALIDATORS = {
     "model": one_of(*MODELS),
     "physics_rate": lambda v: True if v > 0 and 1_000_000_000 % v == 0 else "must be > 0 and divide 1e9",
     "control_rate": in_range(10.0, 2000.0), "real_time_factor": in_range(0.01, 100.0),
-    "lockstep_timeout": positive, "start_timeout": non_negative,
+    "lockstep_timeout": positive, "start_timeout": non_negative, "lockstep_max_rate": non_negative,
     "clock_rate": non_negative, "seed": non_negative, "coulomb_smoothing": non_negative,
     "diagnostics_period": positive,
     "yaw.viscous": non_negative, "yaw.coulomb": non_negative, "yaw.smoothing": positive,
@@ -147,6 +152,7 @@ VALIDATORS = {
 #: wall s a lockstep callback integrates at most before it lets the executor serve
 #: services and outside messages
 LOCKSTEP_SLICE = 0.02
+
 STEADY = ClockType.STEADY_TIME
 
 
@@ -182,7 +188,10 @@ class HwSimNode(BallbotNode):
         self.lockstep = bool(p["lockstep"])
         rate = self.sim.control_rate
         self.clock_every = 1 if p["clock_rate"] <= 0 else max(1, int(round(rate / p["clock_rate"])))
-        sensor_qos = qos.sensor_profile(self.lockstep)
+        # reliable sensors in lockstep (no tick may be lost) and while recording (a bag
+        # must lose nothing); best effort otherwise, as ROS's sensor-data profile
+        recording = bool(os.environ.get(WAIT_ENV))
+        sensor_qos = qos.sensor_profile(self.lockstep or recording)
         self.pub_clock = self.create_publisher(ClockMsg, "clock", qos.CONTROL)
         self.pub_status = self.create_publisher(String, "hw_sim/status", qos.LATCHED)
         self.pub_imu = self.create_publisher(Imu, "imu/data", sensor_qos)
@@ -307,6 +316,8 @@ class HwSimNode(BallbotNode):
             answered = self.ball_cmd_ns >= self.sim.stamp_ns
             if not answered and now - self.wait_start <= self.p["lockstep_timeout"]:
                 return                       # waiting: the command's arrival calls again
+            if self._ahead_of_max_rate(now):
+                return                       # the steady timer goes on when the wall clock allows
             if now > t_end:
                 self.kick.trigger()          # go on after the executor's other work
                 return
@@ -316,6 +327,14 @@ class HwSimNode(BallbotNode):
                     f"lockstep: no ball_motor_cmd for tick {self.sim.control_tick} within "
                     f"{self.p['lockstep_timeout']} s; went on")
             self._advance()
+
+    def _ahead_of_max_rate(self, now: float) -> bool:
+        """Lockstep faster than ``lockstep_max_rate`` x real time (0: never)."""
+        rate = self.p["lockstep_max_rate"]
+        if rate <= 0.0:
+            return False
+        anchor_wall, anchor_tick = self.rt_anchor
+        return self.sim.control_tick - anchor_tick >= (now - anchor_wall) * rate * self.sim.control_rate
 
     def _advance(self) -> None:
         """Integrate the period from the current tick and publish the next tick."""
@@ -330,8 +349,8 @@ class HwSimNode(BallbotNode):
             i = self.sim.config.initial
             self.sim.reset(i.x, i.y, i.yaw, i.roll, i.pitch, i.legs_down)
             self.reset_stamp_ns = self.sim.stamp_ns
-        self.wait_start = time.monotonic()
         self._publish_tick()
+        self.wait_start = time.monotonic()
 
     # -- publishing ---------------------------------------------------------------------
     def _collect_events(self) -> None:
