@@ -22,6 +22,11 @@ duration; it is stored with its nominal duration (a whole number of grid steps).
 Instantiation (5.3.1) places a policy at a grid point and one of four headings:
 positions and velocities rotate by ``k * 90 deg``, domains by ``T P T^T`` with
 ``T = blockdiag(R, R)``. :class:`Placement` does that for any point of a policy.
+
+Ellipsoid containment (the "G1 inside S2" test of gracefully prepares, 5.2.3) is exact:
+:func:`containment` maximises the outer ellipsoid's quadratic form over the inner one,
+a trust-region subproblem solved through its secular equation (the S-lemma's
+multiplier comes with it, and the maximiser is the witness when containment fails).
 """
 from __future__ import annotations
 
@@ -30,7 +35,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["Ellipsoid", "Policy", "Placement", "rotation", "state_rotation", "KINDS"]
+__all__ = ["Ellipsoid", "Policy", "Reference", "Placement", "Containment", "containment", "rotation",
+           "state_rotation", "heading_of", "KINDS"]
 
 #: "rest": constant position trim; "cruise": constant velocity trim; "maneuver"
 KINDS = ("rest", "cruise", "maneuver")
@@ -78,9 +84,123 @@ class Ellipsoid:
         cov = np.linalg.inv(self.shape)
         return np.sqrt(np.diag(cov)[:2])
 
+    def contains_ellipsoid(self, inner: "Ellipsoid", tol: float = 1e-9) -> bool:
+        """Whether ``inner`` lies inside this ellipsoid (exact, :func:`containment`)."""
+        return containment(inner, self).level <= 1.0 + tol
+
+
+@dataclass(frozen=True)
+class Containment:
+    """The exact answer to "is ``inner`` inside ``outer``".
+
+    ``level``: max over z in ``inner`` of ``outer.level(z)`` (inside iff <= 1);
+    ``witness``: a maximiser z (4,) (a point of ``inner`` outside ``outer`` when
+    level > 1); ``multiplier``: the S-lemma multiplier lambda >= 0 with
+    ``q_outer(z) - 1 <= lambda (q_inner(z) - 1)`` for all z when level <= 1.
+    """
+    level: float
+    witness: np.ndarray
+    multiplier: float
+
+    @property
+    def inside(self) -> bool:
+        return self.level <= 1.0 + 1e-9
+
+
+def containment(inner: Ellipsoid, outer: Ellipsoid) -> Containment:
+    """Maximise ``outer.level`` over ``inner``: exact (no sampling), any centres.
+
+    With ``inner = {c1 + L u : |u| <= 1}`` (L L^T = P1^-1) the outer form is
+    ``q(u) = u^T M u + 2 g^T u + c`` (M = L^T P2 L, g = L^T P2 (c1 - c2)). q is convex,
+    so its maximum over the ball is on the sphere, where the optimality conditions of
+    the trust-region subproblem are ``(mu I - M) u = g``, ``mu >= lambda_max(M)``,
+    ``|u| = 1``. In M's eigenbasis that is the secular equation
+    ``sum g_i^2 / (mu - m_i)^2 = 1``, monotone for mu > lambda_max (solved by Brent's
+    method); when g has no component along the top eigenvector and the equation has
+    no root there (the "hard case", e.g. concentric ellipsoids) mu = lambda_max and u
+    completes along that eigenvector. The maximum is ``mu + g^T u + c``; ``mu`` is the
+    S-lemma multiplier: ``[[mu I - M, -g], [-g^T, 1 - c - mu]] >= 0`` iff level <= 1.
+    """
+    from scipy.optimize import brentq
+
+    P1, P2 = np.asarray(inner.shape, float), np.asarray(outer.shape, float)
+    C = np.linalg.cholesky(P1)                 # P1 = C C^T, so z - c1 = C^-T u
+    L = np.linalg.solve(C.T, np.eye(len(P1)))
+    delta = np.asarray(inner.center, float) - np.asarray(outer.center, float)
+    M = L.T @ P2 @ L
+    M = 0.5 * (M + M.T)
+    g = L.T @ (P2 @ delta)
+    c = float(delta @ P2 @ delta)
+    m, Q = np.linalg.eigh(M)                   # ascending
+    gq = Q.T @ g
+    m_top = m[-1]
+    scale = max(abs(m_top), 1e-300)
+    gaps = m_top - m                           # >= 0; t + gaps keeps t when t << m_top
+    top = gaps <= 1e-12 * scale
+    gap = gaps[~top]
+    g2 = gq * gq
+    g_norm = float(np.sqrt(g2.sum()))
+
+    def secular(t):                            # t = mu - m_top > 0
+        return float(np.sum(g2 / (t + gaps) ** 2)) - 1.0
+
+    hard = np.sum(g2[top]) <= 1e-30 * max(1.0, g_norm ** 2) and \
+        float(np.sum(g2[~top] / gap ** 2)) <= 1.0
+    if not hard:
+        lo = g_norm * 1e-14 + 1e-300
+        if secular(lo) <= 0.0:                 # numerically the hard case
+            hard = True
+    if hard:
+        mu = m_top
+        uq = np.zeros_like(gq)
+        uq[~top] = gq[~top] / gap
+        rest = 1.0 - float(np.sum(uq ** 2))
+        first_top = int(np.flatnonzero(top)[0])
+        uq[first_top] = math.sqrt(max(rest, 0.0))
+    else:
+        t = brentq(secular, lo, max(g_norm, 2.0 * lo), xtol=1e-15 * max(1.0, g_norm),
+                   rtol=1e-15, maxiter=500)
+        mu = m_top + t
+        uq = gq / (t + gaps)
+    u = Q @ uq
+    level = float(u @ M @ u + 2.0 * g @ u + c)
+    return Containment(level, np.asarray(inner.center, float) + L @ u, float(mu))
+
+
+class Reference:
+    """What a policy and a primitive share: a sampled reference in its own frame
+    (``t``, ``position``, ``velocity``, ... arrays over N samples, see Policy)."""
+
+    @property
+    def duration(self) -> float:
+        return float(self.t[-1])
+
+    @property
+    def displacement(self) -> np.ndarray:
+        """End position relative to the start (m)."""
+        return self.position[-1] - self.position[0]
+
+    @property
+    def start_velocity(self) -> np.ndarray:
+        """The start trim's velocity (m/s, own frame): along +x, or zero for rest."""
+        return self.velocity[0].copy()
+
+    @property
+    def end_velocity(self) -> np.ndarray:
+        """The end trim's velocity (m/s, own frame), along a grid axis or zero."""
+        return self.velocity[-1].copy()
+
+    @property
+    def is_trim(self) -> bool:
+        return self.kind in ("rest", "cruise")
+
+    @property
+    def path_length(self) -> float:
+        return float(np.sum(np.linalg.norm(np.diff(self.position, axis=0), axis=1)))
+
 
 @dataclass
-class Policy:
+class Policy(Reference):
     """One palette policy in its own frame (module doc). Arrays over N samples."""
     name: str
     kind: str                       # one of KINDS
@@ -94,6 +214,7 @@ class Policy:
     domain: np.ndarray              # (N, 4, 4) P of D(t)
     outer_domain: np.ndarray        # (N, 4, 4) P of D'(t), D(t) inside D'(t)
     verification: dict = field(default_factory=dict)   # samples, accepted, worst margin ...
+    spec: dict = field(default_factory=dict)   # the primitive's design (palette.yaml entry, planner fit)
 
     def __post_init__(self):
         if self.kind not in KINDS:
@@ -110,19 +231,6 @@ class Policy:
             if a.shape != (n, 4, 4):
                 raise ValueError(f"policy {self.name}: {name} must have shape ({n}, 4, 4)")
             setattr(self, name, a)
-
-    @property
-    def duration(self) -> float:
-        return float(self.t[-1])
-
-    @property
-    def displacement(self) -> np.ndarray:
-        """End position relative to the start (m)."""
-        return self.position[-1] - self.position[0]
-
-    @property
-    def path_length(self) -> float:
-        return float(np.sum(np.linalg.norm(np.diff(self.position, axis=0), axis=1)))
 
     def state(self, k: int) -> np.ndarray:
         """sigma's position state (x, y, x', y') at sample k."""
@@ -166,8 +274,18 @@ class Placement:
     def body_angles(self) -> np.ndarray:
         """Planned [roll, pitch] in the map frame: the lean vector (pitch, -roll) rotates
         with the motion (a positive pitch leans toward +x, a positive roll toward -y)."""
-        lean = np.stack([self.policy.body_angles[:, 1], -self.policy.body_angles[:, 0]], 1)
-        lean = lean @ self.R.T
+        return self._rotate_shape(self.policy.body_angles)
+
+    def body_rates(self) -> np.ndarray:
+        """Planned [roll, pitch] rates (rad/s) in the map frame (as ``body_angles``)."""
+        return self._rotate_shape(self.policy.body_rates)
+
+    def body_accels(self) -> np.ndarray:
+        """Planned [roll, pitch] accelerations (rad/s^2) in the map frame."""
+        return self._rotate_shape(self.policy.body_accels)
+
+    def _rotate_shape(self, roll_pitch: np.ndarray) -> np.ndarray:
+        lean = np.stack([roll_pitch[:, 1], -roll_pitch[:, 0]], 1) @ self.R.T
         return np.stack([-lean[:, 1], lean[:, 0]], 1)
 
     def D(self, k: int) -> Ellipsoid:
