@@ -112,6 +112,8 @@ DELEGATED = {
                "processes: ./ballbot launch NAME [key:=value ...]", "launch (issue 4)"),
     "bag": ("bag", "rosbag2 (MCAP) record | play | info", "bag record/play/info (issue 7)"),
     "plot": ("plots", "PNG figures from a bag: ./ballbot plot BAG -o DIR", "plot (issue 7)"),
+    "palette": ("palette_cli", "motion-policy palette: build (verify by closed-loop "
+                "simulation) | info | plot", "palette (issue 14)"),
 }
 
 
@@ -189,6 +191,8 @@ def build_parser() -> argparse.ArgumentParser:
     sub.add_parser("bag", help=DELEGATED["bag"][1], add_help=False)
 
     sub.add_parser("plot", help=DELEGATED["plot"][1], add_help=False)
+
+    sub.add_parser("palette", help=DELEGATED["palette"][1], add_help=False)
 
     p = sub.add_parser("bench", help="benchmarks; JSON results under bench/results/",
                        description="Run bench/NAME.py (all when no NAME is given) and "

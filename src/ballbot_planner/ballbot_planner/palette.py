@@ -237,16 +237,17 @@ def design_primitives(design: dict | None = None, planner=None, only: set | None
 
 
 def build_palette(simulate: Callable, executor, settings: VerificationSettings | None = None,
-                  design: dict | None = None, primitives=None,
+                  design: dict | None = None, primitives=None, only: set | None = None,
                   log: Callable[[str], None] | None = None) -> Palette:
     """Design, verify and relate the palette (module doc). ``simulate`` is the
     closed-loop simulator (``verification`` module doc), ``executor`` a
-    ``concurrent.futures`` executor; ``primitives`` skips the design step."""
+    ``concurrent.futures`` executor; ``primitives`` skips the design step, ``only``
+    builds a partial palette of the design entries with these names."""
     design = load_design() if design is None else design
     settings = settings or VerificationSettings.from_config(design["verification"])
     say = log or (lambda _m: None)
     if primitives is None:
-        primitives = design_primitives(design)
+        primitives = design_primitives(design, only=only)
         say(f"designed {len(primitives)} primitives")
     domain = DomainDesign.from_config(design["domains"])
     verified = verify_policies(primitives, domain, simulate, settings, executor, log)
@@ -262,7 +263,7 @@ def build_palette(simulate: Callable, executor, settings: VerificationSettings |
     total = int(sum(p.verification["samples_total"] for p in verified))
     info = {"model": design["model"], "shape_map": design.get("shape_map", "thesis"),
             "created": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
-            "build": {"seed": settings.seed, "samples_per_attempt": settings.samples,
+            "build": {"seed": settings.seed, "partial": sorted(only) if only else None, "samples_per_attempt": settings.samples,
                       "samples_total": total, "heldout_seed": settings.heldout_seed,
                       "settings": dataclasses.asdict(settings), "domains": design["domains"]},
             "heldout": held.as_dict(), "rejected": rejected}
