@@ -288,6 +288,16 @@ class Placement:
         lean = np.stack([roll_pitch[:, 1], -roll_pitch[:, 0]], 1) @ self.R.T
         return np.stack([-lean[:, 1], lean[:, 0]], 1)
 
+    def placed(self) -> Policy:
+        """The policy expressed in the map frame (references and domains moved), e.g. to
+        join the references of a chain of placements."""
+        T = state_rotation(self.quarter_turns)
+        p = self.policy
+        return Policy(p.name, p.kind, p.t, self.position(), self.velocity(),
+                      self.acceleration(), self.body_angles(), self.body_rates(),
+                      self.body_accels(), T @ p.domain @ T.T, T @ p.outer_domain @ T.T,
+                      dict(p.verification), dict(p.spec))
+
     def D(self, k: int) -> Ellipsoid:
         return self.policy.D(k).transformed(state_rotation(self.quarter_turns),
                                            [*self.origin, 0.0, 0.0])

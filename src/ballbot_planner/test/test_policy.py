@@ -56,3 +56,15 @@ def test_ellipsoid_levels_vectorized():
     E = Ellipsoid(np.zeros(4), np.eye(4))
     z = np.array([[0.5, 0, 0, 0], [2.0, 0, 0, 0]])
     assert list(E.contains(z)) == [True, False]
+
+
+def test_placed_policy_is_the_placement_in_the_map_frame():
+    pol = _line()
+    pol.body_rates[:] = [0.0, 0.2]
+    place = Placement(pol, (2.0, 1.0), 1)
+    moved = place.placed()
+    assert np.allclose(moved.position, place.position())
+    assert np.allclose(moved.body_rates, place.body_rates())
+    k = len(pol.t) - 1
+    assert np.allclose(moved.D(k).shape, place.D(k).shape)
+    assert np.allclose(moved.D(k).center, place.D(k).center)
