@@ -143,7 +143,8 @@ def cmd_plot(args) -> int:
     from .palette_plots import plot_palette
 
     path = Path(args.file) if args.file else default_palette_path()
-    written = plot_palette(load_palette(path), Path(args.output))
+    only = set(args.only.split(",")) if args.only else None
+    written = plot_palette(load_palette(path), Path(args.output), only)
     print(f"wrote {len(written)} figures to {args.output}")
     return 0
 
@@ -176,6 +177,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("file", nargs="?", help="palette file (default: the shipped palette)")
     p.add_argument("-o", "--output", default=str(DEFAULT_PLOTS),
                    help=f"output directory (default {DEFAULT_PLOTS})")
+    p.add_argument("--only", help="comma-separated policy names: draw just those")
     p.set_defaults(func=cmd_plot)
     return parser
 

@@ -115,12 +115,18 @@ def plot_policy(p: Policy, d: float, path: Path, snapshots: int = 9):
     plt.close(fig)
 
 
-def plot_palette(palette: Palette, out: Path) -> list[Path]:
-    """Write the figures (module doc) into ``out``; returns their paths."""
+def plot_palette(palette: Palette, out: Path, only: set | None = None) -> list[Path]:
+    """Write the figures (module doc) into ``out`` (per-policy ones only for the names
+    in ``only`` when given); returns their paths."""
+    unknown = (only or set()) - set(palette.names)
+    if unknown:
+        raise KeyError(f"no policies named {sorted(unknown)} in the palette")
     out.mkdir(parents=True, exist_ok=True)
     written = [out / "primitives.png"]
     plot_primitives(palette, written[0])
     for i, p in enumerate(palette.policies):
+        if only is not None and p.name not in only:
+            continue
         path = out / f"policy_{i:02d}_{p.name}.png"
         plot_policy(p, palette.grid_step, path)
         written.append(path)
