@@ -373,10 +373,12 @@ def _policy_setup(start_state, seed: int, noise: bool, rate: float):
     result = sim.reset(x, y, 0.0, 0.0, 0.0, False, vx, vy)
     if not result.accepted:
         raise ValueError(result.message)
-    stack = ControlStack.load("ballbot_3d", rate)
-    ok, msg = stack.request_mode("navigate")
-    if not ok:
-        raise RuntimeError(f"navigate refused at the start of a policy run: {msg}")
+    # balancing in navigate from the first tick, so that the outer loop takes the
+    # reference at tick 0: the leg controller starts there (a set_mode would need a state
+    # first), and the estimator reads the stack's mode of the previous tick
+    stack = ControlStack.load("ballbot_3d", rate,
+                              overrides={"leg_controller": {"initial_mode": "navigate"}})
+    stack.mode = "navigate"
     return sim, stack
 
 

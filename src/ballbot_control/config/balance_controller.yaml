@@ -3,7 +3,7 @@ balance_controller:
     control_rate: 200.0          # Hz (also verified at 500 Hz)
     model: ballbot_3d            # ballbot_3d_arms with the arms
     design_file: design.yaml     # LQR weights shared with outer_loop
-    max_current: 20.0            # A per roller motor (hw_sim amplifier limit)
+    max_current: 30.0            # A per roller motor (hw_sim amplifier limit)
     integral_limit: 10.0         # N m per plane
     friction_viscous: 1.0        # fraction of D_v compensated
     friction_coulomb: 1.0        # fraction of D_c compensated

@@ -29,7 +29,7 @@ hw_sim:
       pitch: 0.0
       legs_down: true
     drive:
-      max_current: 20.0          # A, per roller motor amplifier limit (assumed)
+      max_current: 30.0          # A, per roller motor amplifier limit (assumed: 20 A cannot hold the thesis's 1.16 m/s against Table 3.1's ball friction, K_t x 20 A = 42.6 N m < D_c + D_v v / r = 44.1 N m)
       body_reaction: true        # apply the drive's second-order reaction on the body rows
     yaw:
       max_torque: 10.0           # N m, yaw drive motor (assumed)

@@ -179,7 +179,8 @@ def test_drive_currents_move_the_ball_on_legs():
     sim = make(**{"initial.legs_down": True})
     result = sim.set_ball_currents([100.0, 100.0, 0.0, 0.0])
     assert result.accepted and result.saturated
-    assert np.allclose(sim.currents, [20.0, 20.0, 0.0, 0.0])
+    limit = sim.config.drive.max_current
+    assert np.allclose(sim.currents, [limit, limit, 0.0, 0.0])
     x0 = sim.ground_truth()["x"]
     run(sim, 0.5, currents=(2.0, 2.0, 0.0, 0.0))
     truth = sim.ground_truth()

@@ -6,8 +6,12 @@ a fixed *unit shape* U scaled in time:
 
 * ``P(t) = U / rho(t)^2`` with ``rho`` falling geometrically from the start scale s
   (S = D(0)) to the goal scale g (G = D(t_f)): ``rho(t) = s (g / s)^(t / t_f)``;
-* ``P'(t) = U / (k rho(t))^2`` for the outer domain D'(t), k = ``outer_factor`` > 1,
-  so D(t) lies inside D'(t).
+* ``P'(t) = U' / rho(t)^2`` for the outer domain D'(t), with the outer unit shape U'
+  = U stretched by ``outer_position_factor`` in x, y and ``outer_velocity_factor`` in
+  x', y' (both > 1, so D(t) lies inside D'(t)). The velocity factor is the larger one:
+  a robot that starts with a velocity error must first lean the other way, and to lean
+  back its ball first speeds up (the non-minimum-phase response), by about 0.15 m/s
+  whatever the size of the error.
 
 U is isotropic in the plane: per axis the 2x2 form of an ellipse with half-widths
 ``position_radius`` (m) and ``velocity_radius`` (m/s) and a position-velocity
@@ -48,23 +52,30 @@ class DomainDesign:
     unit: np.ndarray            # (4, 4) U
     start_scale: float          # s before shrinking
     goal_scale: float           # g of every goal set
-    outer_factor: float         # D' = outer_factor x D
+    outer_unit: np.ndarray      # (4, 4) U' of D'
 
     def __post_init__(self):
         if not 0 < self.goal_scale <= self.start_scale:
             raise ValueError(f"need 0 < goal_scale <= start_scale, got {self.goal_scale}, "
                              f"{self.start_scale}")
-        if not self.outer_factor > 1.0:
-            raise ValueError(f"outer_factor must exceed 1 (D inside D'), got {self.outer_factor}")
-        if np.any(np.linalg.eigvalsh(self.unit) <= 0):
-            raise ValueError("the unit domain shape must be positive definite")
+        for name in ("unit", "outer_unit"):
+            if np.any(np.linalg.eigvalsh(getattr(self, name)) <= 0):
+                raise ValueError(f"the domain shape {name} must be positive definite")
+        from .policy import Ellipsoid, containment
+        inner, outer = Ellipsoid(np.zeros(4), self.unit), Ellipsoid(np.zeros(4), self.outer_unit)
+        if containment(inner, outer).level > 1.0 + 1e-12:
+            raise ValueError("the outer domain D' must contain D")
 
     @classmethod
     def from_config(cls, cfg: dict) -> "DomainDesign":
-        return cls(unit_shape(cfg["position_radius"], cfg["velocity_radius"],
-                              cfg.get("correlation", 0.0)),
-                   float(cfg["start_scale"]), float(cfg["goal_scale"]),
-                   float(cfg["outer_factor"]))
+        rp, rv = float(cfg["position_radius"]), float(cfg["velocity_radius"])
+        c = float(cfg.get("correlation", 0.0))
+        kp, kv = float(cfg["outer_position_factor"]), float(cfg["outer_velocity_factor"])
+        if not (kp >= 1.0 and kv >= 1.0):
+            raise ValueError(f"outer factors must be >= 1 (D inside D'), got {kp}, {kv}")
+        stretch = np.diag([1 / kp, 1 / kp, 1 / kv, 1 / kv])
+        U = unit_shape(rp, rv, c)
+        return cls(U, float(cfg["start_scale"]), float(cfg["goal_scale"]), stretch @ U @ stretch)
 
 
 def scale_schedule(t: np.ndarray, start_scale: float, goal_scale: float) -> np.ndarray:
@@ -83,10 +94,10 @@ def make_policy(primitive, design: DomainDesign, start_scale: float | None = Non
         raise ValueError(f"{primitive.name}: start scale {s} below the goal scale "
                          f"{design.goal_scale}")
     rho = scale_schedule(primitive.t, s, design.goal_scale)
-    P, P_outer = scaled_shapes(design.unit, rho), scaled_shapes(design.unit, design.outer_factor * rho)
+    P, P_outer = scaled_shapes(design.unit, rho), scaled_shapes(design.outer_unit, rho)
     spec = dict(primitive.spec)
-    spec["domain"] = {"unit": design.unit.tolist(), "start_scale": s,
-                      "goal_scale": design.goal_scale, "outer_factor": design.outer_factor}
+    spec["domain"] = {"unit": design.unit.tolist(), "outer_unit": design.outer_unit.tolist(),
+                      "start_scale": s, "goal_scale": design.goal_scale}
     return Policy(primitive.name, primitive.kind, primitive.t, primitive.position,
                   primitive.velocity, primitive.acceleration, primitive.body_angles,
                   primitive.body_rates, primitive.body_accels, P, P_outer,
@@ -99,29 +110,26 @@ def scaled_shapes(unit: np.ndarray, rho: np.ndarray) -> np.ndarray:
 
 
 def domain_scales(policy: Policy) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(U, rho, rho') with ``domain[k] = U / rho[k]^2`` and ``outer_domain[k] =
-    U / rho'[k]^2`` (``scaled_shapes``). Exact for a policy of :func:`make_policy`
-    (from its ``spec["domain"]``); otherwise U is the first domain and the scales are
-    recovered to rounding. ValueError when the domains are not one shape scaled in
-    time."""
+    """(U, U', rho) with ``domain[k] = U / rho[k]^2`` and ``outer_domain[k] =
+    U' / rho[k]^2`` (``scaled_shapes``). Exact for a policy of :func:`make_policy`
+    (from its ``spec["domain"]``); otherwise U and U' are the first domains and rho is
+    recovered to rounding. ValueError when the domains are not two fixed shapes scaled
+    alike in time."""
     params = policy.spec.get("domain", {})
-    unit = params.get("unit")
-    if unit is not None and {"start_scale", "goal_scale", "outer_factor"} <= set(params):
-        U = np.asarray(unit, dtype=float)
+    if {"unit", "outer_unit", "start_scale", "goal_scale"} <= set(params):
+        U, Uo = (np.asarray(params[k], dtype=float) for k in ("unit", "outer_unit"))
         rho = scale_schedule(policy.t, params["start_scale"], params["goal_scale"])
-        rho_outer = params["outer_factor"] * rho
         if np.array_equal(scaled_shapes(U, rho), policy.domain) and \
-                np.array_equal(scaled_shapes(U, rho_outer), policy.outer_domain):
-            return U, rho, rho_outer
-    U = policy.domain[0]
-    out = []
-    for P in (policy.domain, policy.outer_domain):
-        r2 = np.einsum("ij,kij->k", U, P) / np.einsum("ij,ij->", U, U)
-        if np.any(r2 <= 0) or not np.allclose(P, U[None] * r2[:, None, None], rtol=1e-9,
-                                              atol=1e-12 * np.abs(U).max()):
-            raise ValueError(f"policy {policy.name}: its domains are not one shape scaled in time")
-        out.append(1.0 / np.sqrt(r2))
-    return U, out[0], out[1]
+                np.array_equal(scaled_shapes(Uo, rho), policy.outer_domain):
+            return U, Uo, rho
+    U, Uo = policy.domain[0], policy.outer_domain[0]
+    r2 = np.einsum("ij,kij->k", U, policy.domain) / np.einsum("ij,ij->", U, U)
+    rho = 1.0 / np.sqrt(r2)
+    tol = {"rtol": 1e-9, "atol": 1e-12 * np.abs(U).max()}
+    if np.any(r2 <= 0) or not (np.allclose(policy.domain, scaled_shapes(U, rho), **tol) and
+                               np.allclose(policy.outer_domain, scaled_shapes(Uo, rho), **tol)):
+        raise ValueError(f"policy {policy.name}: its domains are not fixed shapes scaled in time")
+    return U, Uo, rho
 
 
 def sample_offsets(shape: np.ndarray, n: int, rng: np.random.Generator,

@@ -25,9 +25,9 @@ File format (``.npz``, read without pickle), format name
   worst_check, attempts).
 * per policy i (``p{i}/...``): ``t`` (N,) s; ``reference`` (N, 12): position (m),
   velocity (m/s), acceleration (m/s^2), body angles [roll, pitch] (rad), rates (rad/s),
-  accelerations (rad/s^2), two columns each in that order; ``unit`` (4, 4) U;
-  ``scale`` (N,) rho and ``outer_scale`` (N,) rho' with D(t_k) given by
-  ``U / rho_k^2`` and D'(t_k) by ``U / rho'_k^2`` (domains module).
+  accelerations (rad/s^2), two columns each in that order; ``unit`` (4, 4) U,
+  ``outer_unit`` (4, 4) U' and ``scale`` (N,) rho, with D(t_k) given by
+  ``U / rho_k^2`` and D'(t_k) by ``U' / rho_k^2`` (domains module).
 
 The palette shipped with the package, ``palettes/default.npz`` (``default_palette_path``),
 is rebuilt by ``./ballbot palette build -o src/ballbot_planner/palettes/default.npz``.
@@ -44,7 +44,7 @@ from typing import Callable
 import numpy as np
 
 from .domains import DomainDesign, domain_scales, scaled_shapes
-from .policy import Policy
+from .policy import Ellipsoid, Policy, containment
 from .prepares import policies_without_successor, policy_graph_cycle, prepares_relation
 from .primitives import build_primitive_set, orphans
 from .verification import VerificationSettings, heldout_check, verify_policies
@@ -114,14 +114,14 @@ def save_palette(palette: Palette, path) -> pathlib.Path:
               "prepares": [list(e) for e in palette.prepares], "policies": []}
     arrays = {}
     for i, p in enumerate(palette.policies):
-        U, rho, rho_outer = domain_scales(p)
+        U, U_outer, rho = domain_scales(p)
         header["policies"].append({"name": p.name, "kind": p.kind, "spec": p.spec,
                                    "verification": p.verification})
         arrays[f"p{i}/t"] = p.t
         arrays[f"p{i}/reference"] = np.hstack([getattr(p, f) for f in _REFERENCE])
         arrays[f"p{i}/unit"] = U
+        arrays[f"p{i}/outer_unit"] = U_outer
         arrays[f"p{i}/scale"] = rho
-        arrays[f"p{i}/outer_scale"] = rho_outer
     text = json.dumps(header, default=_json_default, sort_keys=False)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp.npz")
@@ -168,21 +168,22 @@ def load_palette(path) -> Palette:
 
 
 def _policy_from(data, i: int, entry: dict, path) -> Policy:
-    keys = [f"p{i}/{k}" for k in ("t", "reference", "unit", "scale", "outer_scale")]
+    keys = [f"p{i}/{k}" for k in ("t", "reference", "unit", "outer_unit", "scale")]
     missing = [k for k in keys if k not in data.files]
     if missing:
         raise PaletteError(f"{path}: policy {entry.get('name', i)!r} lacks arrays {missing}")
-    t, ref, U, rho, rho_outer = (np.asarray(data[k], dtype=float) for k in keys)
+    t, ref, U, U_outer, rho = (np.asarray(data[k], dtype=float) for k in keys)
     n = t.size
-    if ref.shape != (n, 12) or U.shape != (4, 4) or rho.shape != (n,) or rho_outer.shape != (n,):
+    if ref.shape != (n, 12) or U.shape != (4, 4) or U_outer.shape != (4, 4) or rho.shape != (n,):
         raise PaletteError(f"{path}: policy {entry.get('name', i)!r}: array shapes do not agree")
-    if np.any(rho <= 0) or np.any(rho_outer < rho):
+    if np.any(rho <= 0) or containment(Ellipsoid(np.zeros(4), U),
+                                       Ellipsoid(np.zeros(4), U_outer)).level > 1 + 1e-9:
         raise PaletteError(f"{path}: policy {entry.get('name', i)!r}: domain scales must be "
                            "positive with D inside D'")
     cols = {f: ref[:, 2 * j:2 * j + 2] for j, f in enumerate(_REFERENCE)}
     try:
         return Policy(entry["name"], entry["kind"], t, domain=scaled_shapes(U, rho),
-                      outer_domain=scaled_shapes(U, rho_outer),
+                      outer_domain=scaled_shapes(U_outer, rho),
                       verification=entry.get("verification", {}), spec=entry.get("spec", {}),
                       **cols)
     except (KeyError, ValueError) as exc:

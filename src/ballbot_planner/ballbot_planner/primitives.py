@@ -12,11 +12,20 @@ at the origin and its start trim heads along +x (or is rest).
   acceleration, jerk and snap at both ends, end velocity along a grid axis), run
   through the shape planner. The reference is the desired position and its
   derivatives (so the ends are exactly at grid points and trim velocities) with the
-  planned shape. With the thesis's shape map (q_s = W K q_x'') the planned shape, its
-  rate and its acceleration are zero at both ends, because the nonic's acceleration,
-  jerk and snap are; the second-order map would leave a shape-rate jump at every trim
-  junction (its rate starts at K2 times the 5th derivative), so the palette uses the
-  thesis map (``palette.yaml`` ``shape_map``).
+  planned shape, which must vanish with its rate and acceleration at both ends, or
+  the junction with a trim would step the balancing controller's references:
+  - the thesis's map q_s = K a (a = P_x^-1 p'') does so by itself (the nonic's a, a'
+    and a'' vanish at the ends), but its feed-forward lags: in closed loop a start
+    to 0.5 m/s ends 0.24 m/s behind;
+  - the planner's second-order map q_s = K a + K2 a'' tracks far better (it inverts
+    the non-minimum-phase zero dynamics) but its rate starts at K2 a''', which the
+    nonic does not zero. So the palette (``palette.yaml`` ``shape_map:
+    second_order``) takes the planner's optimised K and K2 and fades the K2 term in
+    and out over ``shape_end_blend`` seconds at each end, q_s = K a + w(t) K2 a''
+    with w a quintic smoothstep (w, w', w'' zero at the ends), so shape, rate and
+    acceleration are exactly zero there; the price is part of the second-order
+    term's benefit near the ends (a start to 0.5 m/s ends about 0.07 m/s behind
+    instead of 0.01).
 
 The set Sigma(d) is designed in the first quadrant (``palette.yaml`` ``primitives``):
 every displacement is a whole multiple of d in x and y; a design entry with
@@ -120,14 +129,30 @@ def cruise_trim(name: str, speed: float, steps: int, d: float, dt: float = 0.01,
     return _trim(name, "cruise", _grid(duration, dt), np.array([speed, 0.0]), dict(spec or {}))
 
 
+def end_blend(t: np.ndarray, duration: float, tau: float):
+    """(w, w', w''): 0 at both ends rising to 1 over ``tau`` s by a quintic smoothstep
+    (value, first and second derivative zero at the ends)."""
+    def step(x):
+        x = np.clip(x, 0.0, 1.0)
+        return (x ** 3 * (10 - 15 * x + 6 * x * x), 30 * x ** 2 * (1 - x) ** 2,
+                60 * x * (1 - x) * (1 - 2 * x))
+    a, ad, add = step(t / tau)
+    b, bd, bdd = step((duration - t) / tau)
+    return (a * b, (ad * b - a * bd) / tau,
+            (add * b - 2.0 * ad * bd + a * bdd) / tau ** 2)
+
+
 def maneuver(name: str, planner, duration: float, displacement, start_speed: float,
-             end_velocity, shape_map: str = "thesis", spec: dict | None = None) -> Primitive:
+             end_velocity, shape_map: str = "second_order", blend: float = 0.2,
+             spec: dict | None = None) -> Primitive:
     """A nonic from the trim (origin, ``start_speed`` along +x) to the trim
     (``displacement``, ``end_velocity``), with the shape ``planner`` plans for it.
 
     ``planner`` is a ``ShapePlanner`` of the 3D model (body-only shape [roll, pitch]);
-    the reference keeps the desired motion and takes the planned shape. The planner's
-    fit (SSE, largest predicted-vs-desired error) goes into ``spec``.
+    the reference keeps the desired motion and takes the planned shape: the thesis map
+    as planned, or the second-order map with its K2 term faded over ``blend`` s at the
+    ends (module doc). The planner's fit (SSE, largest predicted-vs-desired error)
+    goes into ``spec``.
     """
     disp = np.asarray(displacement, dtype=float)
     v_end = np.asarray(end_velocity, dtype=float)
@@ -137,6 +162,17 @@ def maneuver(name: str, planner, duration: float, displacement, start_speed: flo
         raise DesignError(f"{name}: the planner's shape is {plan.shape_names}, expected "
                           "the body's [phi_x, phi_y] (roll, pitch)")
     t = np.asarray(plan.t, dtype=float)
+    qs, qsd, qsdd = (np.asarray(a, dtype=float) for a in (plan.qs, plan.qsd, plan.qsdd))
+    if plan.shape_map == "second_order":
+        if not 0.0 < blend <= 0.5 * duration:
+            raise DesignError(f"{name}: shape_end_blend must be in (0, duration / 2], got {blend}")
+        # the K2 term K2 a'' and its derivatives (a = P_x^-1 p''), faded by w
+        B = [desired.evaluate(t, k) @ planner.P_x_inv.T @ np.asarray(plan.K2, float).T
+             for k in (4, 5, 6)]
+        w, wd, wdd = (x[:, None] for x in end_blend(t, duration, blend))
+        qs = qs - (1.0 - w) * B[0]
+        qsd = qsd - (1.0 - w) * B[1] + wd * B[0]
+        qsdd = qsdd - (1.0 - w) * B[2] + 2.0 * wd * B[1] + wdd * B[0]
     d = [desired.evaluate(t, k) for k in range(3)]
     # the boundary conditions hold to rounding (1e-15); make the trim ends exact
     d[0][0], d[0][-1] = 0.0, disp
@@ -144,8 +180,9 @@ def maneuver(name: str, planner, duration: float, displacement, start_speed: flo
     d[2][0], d[2][-1] = 0.0, 0.0
     fit = {"shape_map": plan.shape_map, "planner_sse": float(plan.sse),
            "planner_max_error": float(plan.max_error)}
-    return Primitive(name, "maneuver", t, d[0], d[1], d[2], np.asarray(plan.qs, float),
-                     np.asarray(plan.qsd, float), np.asarray(plan.qsdd, float),
+    if plan.shape_map == "second_order":
+        fit["shape_end_blend"] = float(blend)
+    return Primitive(name, "maneuver", t, d[0], d[1], d[2], qs, qsd, qsdd,
                      dict(spec or {}, **fit))
 
 
@@ -193,7 +230,8 @@ def _entry_primitive(entry: dict, design: dict, planner) -> Primitive:
     if not (math.isfinite(duration) and duration > 0):
         raise DesignError(f"{name}: duration must be positive, got {entry['duration']!r}")
     return maneuver(name, planner, duration, d * np.asarray(steps, float), v0, v_end,
-                    design.get("shape_map", "thesis"), spec)
+                    design.get("shape_map", "second_order"),
+                    float(design.get("shape_end_blend", 0.2)), spec)
 
 
 def build_primitive_set(design: dict, planner, only: set | None = None) -> list[Primitive]:

@@ -7,7 +7,8 @@ model: ballbot_3d
 grid_step: 0.5            # m, d: every displacement is a whole multiple of it in x and y
 sample_period: 0.01       # s, reference sampling (the shape planner's grid)
 min_duration: 1.0         # s, no policy is shorter (thesis 5.4)
-shape_map: thesis         # q_s = K q_x'': zero shape, rate and acceleration at trim ends
+shape_map: second_order   # q_s = K a + w(t) K2 a'' (primitives module doc); thesis: q_s = K a
+shape_end_blend: 0.2      # s, w(t) rises from 0 to 1 over this at each end (zero shape at trims)
 speeds:                   # m/s, the cruise trims
   slow: 0.5
   medium: 1.0
@@ -19,9 +20,9 @@ speeds:                   # m/s, the cruise trims
 primitives:
   # trims
   - {name: rest, kind: rest, duration: 2.0}
-  - {name: cruise_slow, kind: cruise, speed: slow, steps: 1}
-  - {name: cruise_medium, kind: cruise, speed: medium, steps: 2}
-  - {name: cruise_fast, kind: cruise, speed: fast, steps: 3}
+  - {name: cruise_slow, kind: cruise, speed: slow, steps: 2}
+  - {name: cruise_medium, kind: cruise, speed: medium, steps: 4}
+  - {name: cruise_fast, kind: cruise, speed: fast, steps: 5}
   # start and stop (natural duration 2 x distance / speed)
   - {name: start_slow, from: 0, to: slow, steps: [1, 0], duration: 2.0}
   - {name: stop_slow, from: slow, to: 0, steps: [1, 0], duration: 2.0}
@@ -59,21 +60,23 @@ primitives:
 # Domains (5.2.2): hyper-ellipsoids in (x, y, x', y') about the reference,
 # D(t) = {e : e^T U e <= rho(t)^2} with the unit shape U (isotropic in the plane, so a
 # quarter turn leaves it unchanged) and rho falling geometrically from the start scale
-# s (S = D(0)) to goal_scale (G = D(t_f)); D'(t) = outer_factor x D(t).
+# s (S = D(0)) to goal_scale (G = D(t_f)); D'(t) = {e : e^T U' e <= rho(t)^2}, U' = U
+# stretched by the outer factors (domains module doc).
 domains:
-  position_radius: 0.25   # m, half-width of U in x and y
+  position_radius: 0.2    # m, half-width of U in x and y
   velocity_radius: 0.25   # m/s, half-width of U in x' and y'
   correlation: 0.0        # position-velocity correlation of U per axis, in (-1, 1)
   start_scale: 1.0        # s before any shrinking
-  goal_scale: 0.5         # every G; a start scale never shrinks below it, so G_a inside S_b
-  outer_factor: 1.6       # D'(t) = outer_factor x D(t)
+  goal_scale: 0.7         # every G; a start scale never shrinks below it, so G_a inside S_b
+  outer_position_factor: 1.6    # D' half-widths over D's in x, y
+  outer_velocity_factor: 2.5    # and in x', y'
 
 # Verification by closed-loop simulation (5.2.2): samples in S, each run with noise on.
 verification:
   samples: 30             # start states per policy and attempt
   seed: 0
   boundary_fraction: 0.5  # share of the random samples on the boundary of S (the rest inside)
-  shrink: 0.85            # start scale factor after a failed attempt
+  shrink: 0.9             # start scale factor after a failed attempt
   max_attempts: 6
   lean_limit: 0.2         # rad, the balancing controller's region (body lean from vertical)
   heldout_samples: 1000   # fresh random starts in S over all policies, after acceptance

@@ -10,7 +10,7 @@ from ballbot_planner.palette import (FORMAT, Palette, PaletteError, load_palette
 from ballbot_planner.prepares import prepares_relation
 from ballbot_planner.primitives import cruise_trim, rest_trim
 
-DESIGN = DomainDesign(unit_shape(0.25, 0.3, -0.2), 1.0, 0.5, 1.6)
+DESIGN = DomainDesign(unit_shape(0.25, 0.3, -0.2), 1.0, 0.5, unit_shape(0.4, 0.48, -0.2))
 
 
 def _palette():

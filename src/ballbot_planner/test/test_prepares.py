@@ -11,7 +11,7 @@ from ballbot_planner.prepares import (gracefully_prepares, place_after, policy_g
 from ballbot_planner.primitives import Primitive, cruise_trim, rest_trim
 from ballbot_planner.trajectories import Nonic
 
-DESIGN = DomainDesign(unit_shape(0.25, 0.25), 1.0, 0.5, 1.6)
+DESIGN = DomainDesign(unit_shape(0.25, 0.25), 1.0, 0.5, unit_shape(0.4, 0.4))
 
 
 def _boundary_max(inner: Ellipsoid, outer: Ellipsoid, n: int, rng) -> float:
@@ -107,7 +107,7 @@ def test_trims_prepare_themselves_and_starts_prepare_cruise():
 
 
 def test_goal_not_inside_start_fails_alone():
-    big_goal = DomainDesign(DESIGN.unit, 1.0, 0.9, 1.6)
+    big_goal = DomainDesign(DESIGN.unit, 1.0, 0.9, DESIGN.outer_unit)
     a = make_policy(cruise_trim("a", 0.5, 1, 0.5), big_goal)
     b = make_policy(cruise_trim("b", 0.5, 1, 0.5), DESIGN, start_scale=0.7)
     check = gracefully_prepares(*place_after(a, b, 0))

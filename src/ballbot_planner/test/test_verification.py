@@ -19,7 +19,7 @@ from ballbot_planner.primitives import cruise_trim, rest_trim
 from ballbot_planner.verification import (CampaignError, VerificationSettings, evaluate_run,
                                           heldout_check, open_executor, verify_policies)
 
-DESIGN = DomainDesign(unit_shape(0.25, 0.25), 1.0, 0.5, 1.6)
+DESIGN = DomainDesign(unit_shape(0.25, 0.25), 1.0, 0.5, unit_shape(0.4, 0.4))
 PERIOD = 0.005
 
 
