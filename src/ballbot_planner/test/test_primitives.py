@@ -47,7 +47,7 @@ def test_maneuvers_end_exactly_on_trims_with_zero_shape(subset):
         p = subset[name]
         check_on_grid(p, 0.5)          # raises unless on the grid with zero ends
         assert p.duration >= 1.0
-        # thesis shape map: shape, rate and acceleration vanish at both trim ends
+        # the faded second-order map: shape, rate and acceleration vanish at both trim ends
         for arr in (p.body_angles, p.body_rates, p.body_accels):
             assert np.max(np.abs(arr[[0, -1]])) < 1e-9
         assert 0.01 < p.peak_lean < np.radians(7.0)
@@ -99,3 +99,17 @@ def test_bad_design_entries_are_refused(design, planner, entry, message):
     bad = dict(design, primitives=[entry])
     with pytest.raises(DesignError, match=message):
         build_primitive_set(bad, planner)
+
+
+def test_the_second_order_shape_is_the_planners_away_from_the_ends(subset, planner):
+    from ballbot_planner.trajectories import Nonic
+
+    p = subset["start_slow"]
+    plan = planner.plan(Nonic(p.duration, [0.0, 0.0], [0.5, 0.0], vT=[0.5, 0.0]),
+                        shape_map="second_order")
+    inside = (p.t >= 0.2 + 1e-9) & (p.t <= p.duration - 0.2 - 1e-9)
+    assert np.allclose(p.body_angles[inside], plan.qs[inside], atol=1e-12)
+    # the planner's own shape rate does not start at zero: that is what the fade removes
+    assert np.abs(plan.qsd[0]).max() > 0.03 and np.abs(p.body_rates[0]).max() < 1e-9
+    # and the fade is smooth: the shape rate changes by less than 0.05 rad/s per sample
+    assert np.max(np.abs(np.diff(p.body_rates, axis=0))) < 0.05
