@@ -4,9 +4,9 @@
   samples per wall second (``ballbot_bringup.closed_loop.simulate_policy``: the 3D
   model with the control stack, noise on, judged against the policy's domains) through
   the campaign's own task path (``verification.run_samples`` on a local process pool
-  started with spawn), on 1 and 2 worker processes. The same fixed batch of samples
+  started with spawn), on 1 and 2 worker processes. The same fixed batch of 32 samples
   (policies of the shipped palette, starts in their S) for both; each pool is warmed up
-  first (one task per worker: imports, model construction), so the figure is the
+  first (two tasks per worker: imports, model construction), so the figure is the
   steady-state rate a long build sees. ``...sim_s_per_s``: simulated seconds of
   policy per wall second. ``speedup_2_vs_1``: the ratio (at most 2 on 2 cores,
   lower when other jobs share them).
@@ -44,8 +44,9 @@ def _throughput(jobs, workers: int) -> tuple[float, float]:
     from ballbot_planner.verification import open_executor, run_samples
 
     with open_executor(workers) as ex:
+        # two tasks per worker: every worker has imported and built its models
         warm = [ex.submit(run_samples, simulate_policy, p, i, 0, [(0, o, s)], 0.2)
-                for p, i, o, s in jobs[:workers]]
+                for p, i, o, s in jobs[:2 * workers]]
         for f in warm:
             f.result()
         start = time.perf_counter()
@@ -81,7 +82,7 @@ def run(quick: bool = False) -> list[dict]:
     from ballbot_planner.palette import load_default_palette
 
     palette = load_default_palette()
-    jobs = _batch(palette, 4 if quick else 24)
+    jobs = _batch(palette, 4 if quick else 32)
     records = []
     rates = {}
     for workers in (1, 2):

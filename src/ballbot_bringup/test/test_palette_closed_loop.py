@@ -60,3 +60,26 @@ def test_build_a_partial_palette_from_the_command(tmp_path):
     assert v["samples"] == 3 and v["samples_total"] >= 3
     assert built.info["heldout"]["samples"] == 2
     assert built.info["build"]["partial"] == ["cruise_slow"]
+
+
+@pytest.mark.slow
+def test_a_dask_cluster_verifies_like_local_processes():
+    """The real simulator with noise: the same seeds give the same verdicts and margins on
+    a dask.distributed LocalCluster as on a local process pool."""
+    distributed = pytest.importorskip("distributed")
+    from ballbot_planner.domains import DomainDesign
+    from ballbot_planner.palette import design_primitives, load_design
+    from ballbot_planner.verification import VerificationSettings, open_executor, verify_policies
+
+    design = load_design()
+    prims = design_primitives(design, only={"cruise_slow"})
+    domain = DomainDesign.from_config(design["domains"])
+    settings = VerificationSettings(samples=4, seed=5, max_attempts=1, heldout_seed=6)
+    with open_executor(workers=2) as ex:
+        local = verify_policies(prims, domain, simulate_policy, settings, ex)
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster:
+        with open_executor(scheduler=cluster.scheduler_address) as ex:
+            remote = verify_policies(prims, domain, simulate_policy, settings, ex)
+    assert local[0].verification == remote[0].verification
+    assert local[0].verification["attempts"][0]["samples"] == 4
