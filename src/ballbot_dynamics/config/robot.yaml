@@ -9,7 +9,9 @@ body:
   radius: 0.184                # m, body cylinder radius (0.368 m diameter, thesis 3.2)
   height: 1.5                  # m, body top above the floor (about 1.5 m tall)
 drive:
-  max_current: 20.0            # A, per roller motor amplifier limit (assumed)
+  max_current: 30.0            # A, per roller motor amplifier limit (assumed; 20 A cannot hold the
+                               # thesis's 1.16 m/s against Table 3.1's ball friction:
+                               # K_t x 20 A = 42.6 N m < D_c + D_v v / r = 44.1 N m)
 yaw:
   max_torque: 10.0             # N m, yaw drive motor (assumed)
 legs:
