@@ -61,13 +61,8 @@ def _throughput(jobs, workers: int) -> tuple[float, float]:
 
 def _chain(palette):
     from ballbot_bringup.closed_loop import simulate_policies
-    from ballbot_planner.policy import Placement
 
-    placed, origin = [], np.zeros(2)
-    for name in ("start_fast", "cruise_fast", "stop_fast"):
-        p = palette.policies[palette.index(name)]
-        placed.append(Placement(p, tuple(origin), 0).placed())
-        origin = origin + p.displacement
+    placed, _ = palette.chain(("start_fast", "cruise_fast", "stop_fast"))
     run = simulate_policies(placed, np.zeros(4), 0, True)
     speed = float(np.max(np.linalg.norm(run.z[:, 2:], axis=1)))
     lean = float(np.degrees(np.max(run.lean)))

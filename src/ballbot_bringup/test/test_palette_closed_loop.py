@@ -6,7 +6,6 @@ import pytest
 from ballbot_bringup import palette_cli
 from ballbot_bringup.closed_loop import simulate_policies, simulate_policy
 from ballbot_planner.palette import load_default_palette, load_palette
-from ballbot_planner.policy import Placement
 from ballbot_planner.verification import evaluate_run
 
 
@@ -26,11 +25,7 @@ def test_a_start_on_the_accepted_boundary_passes_and_one_far_outside_fails(palet
 
 
 def test_fast_straight_through_three_policies(palette):
-    placed, origin = [], np.zeros(2)
-    for name in ("start_fast", "cruise_fast", "stop_fast"):
-        p = palette.policies[palette.index(name)]
-        placed.append(Placement(p, tuple(origin), 0).placed())
-        origin = origin + p.displacement
+    placed, origin = palette.chain(("start_fast", "cruise_fast", "stop_fast"))
     run = simulate_policies(placed, np.zeros(4), seed=0)
     assert not run.fallen
     assert np.max(np.linalg.norm(run.z[:, 2:], axis=1)) >= 1.16

@@ -44,7 +44,7 @@ from typing import Callable
 import numpy as np
 
 from .domains import DomainDesign, domain_scales, scaled_shapes
-from .policy import Ellipsoid, Policy, containment
+from .policy import Ellipsoid, Placement, Policy, containment
 from .prepares import policies_without_successor, policy_graph_cycle, prepares_relation
 from .primitives import build_primitive_set, orphans
 from .verification import VerificationSettings, heldout_check, verify_policies
@@ -88,6 +88,16 @@ class Palette:
             return self.names.index(name)
         except ValueError:
             raise KeyError(f"no policy {name!r} in the palette") from None
+
+    def chain(self, names, origin=(0.0, 0.0)) -> tuple[list[Policy], np.ndarray]:
+        """Policies ``names`` placed end to end at heading +x from ``origin`` (m, map
+        frame): the placed policies and the chain's end point."""
+        placed, at = [], np.asarray(origin, float)
+        for name in names:
+            p = self.policies[self.index(name)]
+            placed.append(Placement(p, tuple(at), 0).placed())
+            at = at + p.displacement
+        return placed, at
 
     def successors(self, i: int) -> list[tuple[int, int]]:
         """(b, r) for every policy b that policy i gracefully prepares at heading +r."""
