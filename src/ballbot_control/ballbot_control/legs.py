@@ -103,7 +103,7 @@ class LegParams:
     sit_timeout: float                    # s, legs down without all contacts: a fault
     watchdog_recovery_time: float         # s of status ok with all hoofs down ending WATCHDOG
     teleop_timeout: float                 # s without cmd_vel ending teleoperation
-    initial_mode: str                     # auto | rest | balance
+    initial_mode: str                     # auto | rest | a TARGET_MODES mode
 
 
 class _LegVelocityLoop:

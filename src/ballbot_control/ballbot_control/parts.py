@@ -199,7 +199,6 @@ class BalanceConfig:
     control_rate: float                # Hz
     model: str
     design_file: str
-    max_current: float                 # A
     integral_limit: float              # N m
     friction_viscous: float            # fraction of D_v compensated
     friction_coulomb: float            # fraction of D_c compensated
@@ -224,7 +223,9 @@ class BalancePart(_Part):
         self.lag_ns = self.period_ns if lagged else 0
         self.design = lqr.design(cfg.model, lqr.load_design(cfg.design_file), self.period,
                                  outer_lag=lagged)
-        self.core = BalanceController(self.design, load_params(cfg.model), cfg.max_current,
+        # the commands stay within the drive's amplifier limit (the robot description)
+        self.core = BalanceController(self.design, load_params(cfg.model),
+                                      load_robot().drive_max_current,
                                       cfg.integral_limit, cfg.friction_viscous,
                                       cfg.friction_coulomb, cfg.friction_smoothing,
                                       cfg.use_feedforward, cfg.friction_torque_smoothing)

@@ -11,7 +11,9 @@ body:
   bottom: 0.106                # m above the ball centre, the body shell's lower edge (assumed: the
                                # ball's top; below it the ball is what touches an obstacle)
 drive:
-  max_current: 20.0            # A, per roller motor amplifier limit (assumed)
+  max_current: 30.0            # A, per roller motor amplifier limit (assumed; 20 A cannot hold the
+                               # thesis's 1.16 m/s against Table 3.1's ball friction:
+                               # K_t x 20 A = 42.6 N m < D_c + D_v v / r = 44.1 N m)
 yaw:
   max_torque: 10.0             # N m, yaw drive motor (assumed)
 legs:

@@ -19,7 +19,9 @@ from geometry_msgs.msg import Twist
 from std_msgs.msg import String
 
 from ballbot_common import qos
+from ballbot_dynamics.config import one_of
 
+from ..legs import TARGET_MODES
 from ..parts import LegPart
 from .common import CONTROL_RATE, ControllerNode, non_negative, positive, run, state_from_msg
 
@@ -50,7 +52,8 @@ DESCRIPTIONS = {
     "sit_timeout": "s, legs down without all hoof contacts is reported as a fault after this",
     "watchdog_recovery_time": "s of hw_sim status ok with every hoof down before a latched watchdog ends (at rest)",
     "teleop_timeout": "s without cmd_vel before teleoperation ends: the robot stops and keeps station (the mode it came from)",
-    "initial_mode": "auto (rest if a hoof touches at start, else balance) | rest | balance",
+    "initial_mode": "auto (rest if a hoof touches at start, else balance) | rest | balance | "
+                    "station_keep | velocity | navigate | learn | repeat (balancing in that mode from the start)",
     "diagnostics_period": "wall s between diagnostics messages",
 }
 VALIDATORS = {
@@ -63,7 +66,7 @@ VALIDATORS = {
                                  "retracted_tolerance", "adjust_kp", "adjust_ki", "adjust_kd",
                                  "adjust_settle_time", "adjust_contact_speed",
                                  "watchdog_recovery_time")},
-    "initial_mode": lambda v: True if v in ("auto", "rest", "balance") else "must be auto, rest or balance"}
+    "initial_mode": one_of("auto", "rest", *TARGET_MODES)}
 
 
 class LegControllerNode(ControllerNode):
