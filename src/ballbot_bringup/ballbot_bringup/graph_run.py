@@ -8,7 +8,9 @@ node declares them) in a ``ballbot_bringup.processes.ProcessGroup``: hw_sim and 
 controllers in the layout ``compose`` names (the description's option: ``all``, one
 container process; ``true``, the controllers in one and hw_sim in its own; ``false``,
 one process per node), the arm controller with ``arms=True``, shape_planner with
-``planner=True``; no map_server. An in-process rclpy observer node records the
+``planner=True``; no map_server; hw_sim on the ``empty`` map with the robot at its
+origin (a 10 m room: nothing to bump into) unless ``hw_params`` name another map and
+start. An in-process rclpy observer node records the
 simulator's ground truth (``ground_truth/state``), the estimate (``ballbot_state``),
 ``hw_sim/status``, ``mode`` and ``diagnostics``, and calls ``set_mode``,
 ``hw_sim/apply_disturbance``, publishes ``cmd_vel``, ``heading_cmd``,
@@ -64,7 +66,8 @@ def graph_run_processes(rate: float = 200.0, lockstep: bool = True,
         if "model" in spec.params:
             extra.setdefault("model", model)
         if spec.name == "hw_sim":
-            extra = {"physics_rate": _physics_rate(rate), "seed": seed,
+            # the robot at the origin of the empty map (a 10 m room): nothing in its way
+            extra = {"physics_rate": _physics_rate(rate), "seed": seed, "map": "empty",
                      "initial.x": 0.0, "initial.y": 0.0,
                      "use_sim_time": False,      # hw_sim makes the time
                      **({"start_subscribers": ["joint_states", "ground_truth/state"],

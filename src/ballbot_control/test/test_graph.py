@@ -30,7 +30,8 @@ LOCKSTEP_SYNC = {n: {"sync_timeout": 2.0} for n in ("state_estimator", "balance_
 #: hw_sim in lockstep waits at tick 0 for the observer's ground truth subscription too
 START_OBSERVED = {"lockstep": True, "start_timeout": START_S,
                   "start_subscribers": ["joint_states", "ground_truth/state"],
-                  "initial.legs_down": False, "initial.x": 0.0, "initial.y": 0.0}
+                  "initial.legs_down": False, "initial.x": 0.0, "initial.y": 0.0,
+                  "map": "empty"}          # the origin of a 10 m room: nothing in the way
 
 
 def _observer(ros, name):

@@ -230,6 +230,12 @@ class Simulator:
         if math.acos(max(-1.0, min(1.0, math.cos(roll) * math.cos(pitch)))) >= fall:
             return CommandResult(False, message=f"reset: lean beyond the fall angle {fall:.3f} rad")
         phi_x, phi_y = self.floor.lean_from_normal(roll, pitch, yaw)   # the model's angles
+        if self.contact_finder is not None:
+            inside = [p for p in self._planes_at((x, y), phi_x, phi_y, yaw) if p.gap < 0.0]
+            if inside:
+                return CommandResult(False, message=f"reset: the robot's {inside[0].part} would "
+                                                    f"overlap {inside[0].obstacle} at ({x:g}, {y:g}) "
+                                                    f"by {-inside[0].gap:.3f} m")
         lengths = np.zeros(3)
         if legs_down:
             lengths = legs_mod.touch_lengths(self.leg_geometry, phi_x, phi_y)
@@ -554,27 +560,32 @@ class Simulator:
                                          f"deg at t = {self.time:.3f} s; motors off"))
 
     # -- obstacle contacts (contacts.py) --------------------------------------------
+    def _planes_at(self, center, phi_x: float, phi_y: float, yaw0: float) -> list[ContactPlane]:
+        """Contact planes (map frame) for the ball centre ``center`` (map) and the model's
+        body angles in a drive-unit frame of heading ``yaw0``."""
+        r = float(self.params["r"])
+        axis = self._body_rotation(phi_x, phi_y)[:2, 2]
+        c, s = math.cos(yaw0), math.sin(yaw0)
+        axis = np.array([c * axis[0] - s * axis[1], s * axis[0] + c * axis[1]])
+        ends = [np.asarray(center) + h * axis
+                for h in (self.robot.body_bottom, self.robot.body_height - r)]
+        t = self.time
+        obs = self.obstacles.obstacles
+        circles = [o for o in obs if o.shape == 0]
+        boxes = [o for o in obs if o.shape == 1]
+        return self.contact_finder.candidates(
+            center, ends[0], ends[1], self.obstacles.circles(t),
+            np.array([(*o.position(t), o.yaw, 0.5 * o.size_x, 0.5 * o.size_y) for o in boxes],
+                     float).reshape(-1, 5),
+            [o.id for o in circles], [o.id for o in boxes], [(o.vx, o.vy) for o in circles],
+            [(o.vx, o.vy) for o in boxes])
+
     def _find_contacts(self) -> None:
         """Contact planes for this control period, in the drive-unit frame (or none)."""
         pl = self.plant
         q = self.q
-        r = float(self.params["r"])
-        center = self._to_map(*self.model.position(q))
-        R = self._body_rotation(q[pl.i_phi_x], q[pl.i_phi_y])
-        axis = R[:2, 2]
-        ends = [self._to_map(*(np.asarray(self.model.position(q)) + h * axis))
-                for h in (self.robot.body_bottom, self.robot.body_height - r)]
-        t = self.time
-        obs = self.obstacles
-        ids = {"circles": [o.id for o in obs.obstacles if o.shape == 0],
-               "boxes": [o.id for o in obs.obstacles if o.shape == 1]}
-        vel = {"circles": [(o.vx, o.vy) for o in obs.obstacles if o.shape == 0],
-               "boxes": [(o.vx, o.vy) for o in obs.obstacles if o.shape == 1]}
-        boxes = np.array([(x, y, yaw, 0.5 * sx, 0.5 * sy) for x, y, yaw, sx, sy in obs.boxes(t)],
-                         float).reshape(-1, 5)
-        planes = self.contact_finder.candidates(center, ends[0], ends[1], obs.circles(t), boxes,
-                                                ids["circles"], ids["boxes"], vel["circles"],
-                                                vel["boxes"])
+        planes = self._planes_at(self._to_map(*self.model.position(q)), q[pl.i_phi_x],
+                                 q[pl.i_phi_y], self.yaw0)
         self.contact_planes = planes
         if not planes:
             self._slots = None

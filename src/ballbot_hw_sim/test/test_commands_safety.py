@@ -107,9 +107,11 @@ def test_reset_validation_and_state():
     sim = make()
     assert not sim.reset(0.0, 0.0, 0.0, math.nan, 0.0, True).accepted
     assert not sim.reset(0.0, 0.0, 0.0, 0.0, 1.0, False).accepted      # beyond the fall angle
-    assert sim.reset(1.0, 2.0, 0.5, 0.0, 0.02, True).accepted
+    inside = sim.reset(1.0, 2.0, 0.5, 0.0, 0.02, True)        # one of the lab's obstacles
+    assert not inside.accepted and "overlap map" in inside.message
+    assert sim.reset(1.0, 1.2, 0.5, 0.0, 0.02, True).accepted
     truth = sim.ground_truth()
-    assert (truth["x"], truth["y"], truth["heading"]) == pytest.approx((1.0, 2.0, 0.5))
+    assert (truth["x"], truth["y"], truth["heading"]) == pytest.approx((1.0, 1.2, 0.5))
     assert truth["pitch"] == pytest.approx(0.02) and sim.hoof_contact.all()
 
 

@@ -80,7 +80,8 @@ def test_the_ramp_equilibrium_is_the_static_lean_with_the_weight_on_the_drive():
     assert math.degrees(lean) == pytest.approx(0.643, abs=0.002)
     assert torque == pytest.approx(M * p["g"] * p["r"] * math.sin(A4), rel=2e-3)
     flat = Simulator(sim_config({"initial.legs_down": False}), load_grid=False)
-    assert np.allclose(flat.plant.constants[-3:], 0.0)
+    i = flat.plant.i_dg
+    assert np.allclose(flat.plant.constants[i:i + 3], 0.0)
 
 
 def test_energy_with_the_ramp_potential_is_conserved():
