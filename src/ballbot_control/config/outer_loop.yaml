@@ -11,10 +11,10 @@ outer_loop:
     max_accel: 0.8               # m/s^2
     max_jerk: 4.0                # m/s^3
     velocity_gain: 3.0           # 1/s
-    station_integral_time: 2.0   # s, lean bias (the lean a ramp needs) integrates the station PD's position term; 0: off
+    station_integral_time: 4.0   # s, lean bias (the lean a ramp needs) integrates the station PD's position term; 0: off
     max_lean_bias: 0.035         # rad (2 deg): a 5 deg ramp needs 0.8 deg plus the ball's friction
     bias_band: 0.15              # m, the bias integrates only this close to the station point
-    bias_max_speed: 0.05         # m/s ... and this slow (settled there, not on the way)
+    bias_max_speed: 0.02         # m/s ... and this slow (settled there, not on the way)
     bias_from_legs: true         # standing up: the lean bias starts at the lean the slope the legs measure needs
     arm_compensation: true       # arms model only
     cmd_vel_timeout: 0.5         # s without cmd_vel before velocity mode's command falls to zero
