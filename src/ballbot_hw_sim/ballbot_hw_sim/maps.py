@@ -27,7 +27,7 @@ import yaml
 __all__ = ["MapError", "OccupancyMap", "load_map", "read_pgm", "write_pgm", "write_map",
            "resolve_map_path", "maps_dir", "MAP_NAMES"]
 
-MAP_NAMES = ("lab", "empty", "corridor")
+MAP_NAMES = ("lab", "empty", "corridor", "lab_ramp")
 
 
 class MapError(ValueError):
@@ -89,7 +89,8 @@ def maps_dir() -> Path:
 
 
 def resolve_map_path(name_or_path: str) -> Path:
-    """A map name (``lab``, ``empty``, ``corridor`` or any ``maps/<name>.yaml``) or a YAML path."""
+    """A map name (``lab``, ``empty``, ``corridor``, ``lab_ramp`` (the lab on a 4 deg ramp)
+    or any ``maps/<name>.yaml``) or a YAML path."""
     if not isinstance(name_or_path, str) or not name_or_path.strip():
         raise MapError("map: empty map name or path")
     text = name_or_path.strip()

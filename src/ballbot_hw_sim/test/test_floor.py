@@ -112,6 +112,7 @@ def test_energy_with_the_ramp_potential_is_conserved():
 
 
 def test_a_maps_incline_sets_the_floor_and_a_bad_one_is_refused(tmp_path):
+    assert load_map("lab_ramp").incline == pytest.approx(A4)            # the shipped ramp
     lab = load_map("lab")
     yaml_path = tmp_path / "ramp.yaml"
     pgm = lab.source.replace(".yaml", ".pgm")

@@ -73,7 +73,7 @@ PACKAGE = "ballbot_hw_sim"
 
 DESCRIPTIONS = {
     "model": "ballbot_dynamics model to integrate: ballbot_3d or ballbot_3d_arms (adds the arm joints)",
-    "map": "map for the laser: a name in ballbot_hw_sim/maps (lab, empty, corridor) or a Nav2 map YAML path",
+    "map": "map for the laser and the collisions: a name in ballbot_hw_sim/maps (lab, empty, corridor, lab_ramp: the lab on a 4 deg ramp) or a Nav2 map YAML path (optionally with incline, incline_direction)",
     "seed": "seed of the IMU and laser noise; lockstep with the same seed gives identical results",
     "physics_rate": "Hz, fixed RK4 integration rate (multiple of control_rate, divides 1e9)",
     "control_rate": "Hz, rate of sensor messages and command periods",
