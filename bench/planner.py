@@ -276,10 +276,8 @@ def bench_two_phase(runs: int) -> list[dict]:
 
 # ------------------------------------------------------------------------- service
 def _reserve_domain() -> None:
-    if "ROS_DOMAIN_ID" not in os.environ:
-        from ballbot_bringup.testing import reserve_domain_id
-        os.environ["ROS_DOMAIN_ID"] = str(reserve_domain_id(101, 200))
-    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    from ballbot_bringup.ros_domain import isolate
+    isolate()
 
 
 def _request(model, duration):

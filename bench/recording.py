@@ -18,7 +18,6 @@ runs (for fewer seconds).
 """
 from __future__ import annotations
 
-import os
 import tempfile
 import threading
 import time
@@ -98,10 +97,8 @@ def measure(sim_seconds: float, workdir: Path, timeout: float = 600.0) -> dict:
 
 
 def run(quick: bool = False) -> list[dict]:
-    if "ROS_DOMAIN_ID" not in os.environ:
-        from ballbot_bringup.testing import reserve_domain_id
-        os.environ["ROS_DOMAIN_ID"] = str(reserve_domain_id(101, 200))
-        os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    from ballbot_bringup.ros_domain import isolate
+    isolate()
     seconds = 5.0 if quick else 60.0
     with tempfile.TemporaryDirectory(prefix="ballbot-recording-") as tmp:
         r = measure(seconds, Path(tmp))

@@ -95,11 +95,8 @@ def _no_ros(model: str, seconds: float) -> tuple[float, float, float, str]:
 
 
 def _ros_lockstep(model: str, seconds: float) -> tuple[float, str]:
-    if "BALLBOT_TEST_DOMAIN_ID" not in os.environ:
-        from ballbot_bringup.testing import reserve_domain_id
-        os.environ["BALLBOT_TEST_DOMAIN_ID"] = str(reserve_domain_id())
-    os.environ["ROS_DOMAIN_ID"] = os.environ["BALLBOT_TEST_DOMAIN_ID"]
-    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    from ballbot_bringup.ros_domain import isolate
+    isolate()
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.parameter import Parameter

@@ -123,12 +123,14 @@ class GraphRun:
         from ballbot_common.executor import make_executor
 
         from .processes import ProcessGroup
+        from .ros_domain import isolate
 
         # the command lines first: a bad override fails before anything starts
         processes = graph_run_processes(rate, lockstep, model, legs_down, arms, seed,
                                         hw_params, node_params, compose, planner,
                                         record_states)
         self.rate = float(rate)
+        isolate()          # never another run's graph (a benchmark beside a test run)
         self.group = ProcessGroup(log_dir=log_dir, echo=echo)
         self.context = rclpy.Context()
         rclpy.init(context=self.context)

@@ -15,9 +15,7 @@ each other) and keeps DDS discovery on localhost. Fixtures:
 from __future__ import annotations
 
 import atexit
-import fcntl
 import os
-import random
 import threading
 import time
 from pathlib import Path
@@ -27,32 +25,15 @@ import pytest
 
 from .graph import param_text
 from .processes import ProcessGroup
+from .ros_domain import TEST_DOMAIN_ENV, isolate, reserve_domain_id  # noqa: F401 (re-exported)
 
-_DOMAIN_LOCK = None
 _LIVE_GROUPS: list[ProcessGroup] = []
 
 
-def reserve_domain_id(low: int = 1, high: int = 100) -> int:
-    """Reserve a ROS domain id no other test run on this machine holds (flock)."""
-    global _DOMAIN_LOCK
-    ids = list(range(low, high + 1))
-    random.Random(os.getpid()).shuffle(ids)
-    for domain in ids:
-        f = open(f"/tmp/ballbot-ros-domain-{domain}.lock", "w")
-        try:
-            fcntl.flock(f, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            f.close()
-            continue
-        _DOMAIN_LOCK = f
-        return domain
-    raise RuntimeError(f"all ROS domain ids {low}..{high} are held by other test runs")
-
-
 def pytest_configure(config) -> None:
-    if "BALLBOT_TEST_DOMAIN_ID" not in os.environ:
-        os.environ["BALLBOT_TEST_DOMAIN_ID"] = str(reserve_domain_id())
-    os.environ["ROS_DOMAIN_ID"] = os.environ["BALLBOT_TEST_DOMAIN_ID"]
+    if TEST_DOMAIN_ENV not in os.environ:
+        os.environ[TEST_DOMAIN_ENV] = str(reserve_domain_id())
+    isolate()
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
     os.environ.setdefault("MPLBACKEND", "Agg")
 

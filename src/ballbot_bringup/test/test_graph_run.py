@@ -86,3 +86,28 @@ def test_a_short_lockstep_run_balances_in_each_layout(tmp_path, compose):
     finally:
         codes = g.close()
     assert all(c == 0 for c in codes.values()), codes
+
+
+def test_harnesses_outside_a_test_run_get_private_domains():
+    """Two GraphRun-driving processes (benchmarks) never share a ROS domain: each
+    reserves its own while it lives; a process inside a test run keeps the run's."""
+    import os
+    import subprocess
+    import sys
+    code = ("import os, sys, time\n"
+            "from ballbot_bringup.ros_domain import isolate\n"
+            "d = isolate(); assert os.environ['ROS_DOMAIN_ID'] == str(d)\n"
+            "assert isolate() == d\n"
+            "print(d, flush=True); sys.stdin.readline()\n")
+    env = {k: v for k, v in os.environ.items() if k not in ("BALLBOT_TEST_DOMAIN_ID", "ROS_DOMAIN_ID")}
+    procs = [subprocess.Popen([sys.executable, "-c", code], env=env, stdin=subprocess.PIPE,
+                              stdout=subprocess.PIPE, text=True) for _ in range(2)]
+    try:
+        domains = [int(p.stdout.readline()) for p in procs]
+    finally:
+        for p in procs:
+            p.communicate("\n", timeout=10)
+    assert len(set(domains)) == 2 and all(101 <= d <= 200 for d in domains), domains
+    inside = subprocess.run([sys.executable, "-c", code], env={**env, "BALLBOT_TEST_DOMAIN_ID": "7"},
+                            input="\n", capture_output=True, text=True, timeout=10)
+    assert inside.stdout.split() == ["7"], inside.stderr
