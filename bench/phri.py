@@ -17,8 +17,8 @@ on, seed 0:
   ball within 3 cm of the station point), the lean it needed (from the vertical, and from
   the floor's normal), against the analytic asin(M r sin(a) / (m_b l)); driving up,
   down and across it at 0.3 m/s (information).
-* ``wall.V.*``: driving into a wall at 0.3, 0.5 and 1.0 m/s (a rolling start at the
-  speed; the drive's friction keeps it from holding 1.0 m/s on its own): recovered (1)
+* ``wall.V.*``: driving into a wall at 0.3, 0.5 and 1.0 m/s (teleoperated at the speed
+  from a rolling start at it, so the impact is at that speed): recovered (1)
   or fell (0), never a NaN; the peak contact force and penetration.
 * ``push.*``: shoves at the shoulder (1.3 m) and kicks at the ball (5 cm below its
   centre), soft and hard: whether intent detection moved the station point.

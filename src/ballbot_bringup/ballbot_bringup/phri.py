@@ -276,8 +276,9 @@ def wall_map():
 def wall(speed: float, gap: float = 0.6, push_on: float = 1.5, seed: int = 0,
          grid=None) -> dict:
     """Drive into a wall at ``speed`` m/s: teleoperated at that speed, the robot is put
-    rolling at it with its body ``gap`` m from the wall (a rolling start: the drive's
-    friction caps the speed it can hold to about 0.8 m/s), and the twist goes on for
+    rolling at it with its body ``gap`` m from the wall (a rolling start, so that it hits
+    the wall at that speed: from rest the velocity loop overshoots on the way, to 1.4
+    m/s for a 1 m/s command), and the twist goes on for
     ``push_on`` s after it would reach the wall, then stops. Outcome: ``recovered``
     (balancing and at rest again) or ``fallen`` (and the simulator's report), with the
     speed at the first contact, the peak contact force and penetration and lean."""
