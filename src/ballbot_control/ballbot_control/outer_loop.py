@@ -3,7 +3,14 @@
 Modes (thesis 3.5, Fig. 4.1):
 
 * ``station_keep``: saturated PD on the ball position error,
-  ``lean = kp (p_s - p) - kd v`` (position error clipped to ``max_position_error``).
+  ``lean = b + kp (p_s - p) - kd v`` (position error clipped to ``max_position_error``).
+  ``b``, the *lean bias*, is the lean the floor needs: on a ramp the robot must lean
+  into the slope to stay (0.64 deg at 4 deg), which a PD only gets from a position
+  error (10 cm at 4 deg). While keeping station within ``bias_band`` of the station
+  point and slower than ``bias_max_speed`` (settled there, not on the way) the bias
+  integrates the PD's position term, ``b' = kp (p_s - p) /
+  station_integral_time`` (norm at most ``max_lean_bias``; 0 s: off), and it is added to
+  every law below, so a velocity command or a learned path on the ramp starts from it.
 * ``velocity``: saturated PI on the velocity error. The commanded velocity (cmd_vel,
   clipped to ``max_velocity``) is shaped into a reference with bounded acceleration and
   jerk; ``lean = a_ref / k_acc + kd (v_ref - v) + kp int(v_ref - v)``; the integral
@@ -11,8 +18,14 @@ Modes (thesis 3.5, Fig. 4.1):
 * ``trajectory``: the planned shape plus a feedback position-tracking compensation,
   ``lean = lean_plan + sat(kp (p_plan - p) + kd (v_plan - v), max_compensation)``;
   after the last point the robot keeps station at the last planned position.
+  In teleop the command turns with the body's heading at ``frame_rate`` (rad/s): the
+  reference turns with it and its feedforward includes that turn (w x v_ref).
 * ``stopping``: velocity control to zero (used by intent detection and when leaving the
   velocity mode); the station point is set where the robot comes to rest.
+* ``compliant`` (learn and repeat, thesis 3.6.4): ``lean = -c kd v``, a damper on the
+  ball velocity only, no station and no velocity reference: the robot balances and goes
+  where it is pushed, slowing down by itself once let go (c = ``compliance``, a
+  fraction of the velocity loop's kd; a steady push F moves it at a steady speed).
 
 The lean is a 2-vector per plane (x plane: pitch, y plane: -roll, see lqr.py); its norm
 is always saturated (``max_lean``, trajectory mode ``max_lean_trajectory``). Gains
@@ -121,6 +134,10 @@ class OuterLimits:
     max_accel: float                      # m/s^2 of the velocity reference
     max_jerk: float                       # m/s^3 of the velocity reference
     velocity_gain: float                  # 1/s, reference velocity approach rate
+    station_integral_time: float          # s, lean bias integration (0: off)
+    max_lean_bias: float                  # rad
+    bias_band: float                      # m, the bias integrates only this close to the station
+    bias_max_speed: float                 # m/s ... and this slow
 
 
 def _lean_to_cmd(lean: np.ndarray, rate=None, accel=None) -> AngleCommand:
@@ -132,20 +149,25 @@ def _lean_to_cmd(lean: np.ndarray, rate=None, accel=None) -> AngleCommand:
 
 
 class OuterLoop:
-    MODES = ("station_keep", "velocity", "trajectory", "stopping", "off")
+    MODES = ("station_keep", "velocity", "trajectory", "stopping", "compliant", "off")
 
     def __init__(self, designs: dict[str, PlaneDesign], limits: OuterLimits,
-                 intent: IntentDetector | None = None):
+                 intent: IntentDetector | None = None, compliance: float = 1.0):
         self.kp = np.array([designs["x"].outer.kp, designs["y"].outer.kp])
         self.kd = np.array([designs["x"].outer.kd, designs["y"].outer.kd])
         self.k_acc = np.array([designs["x"].plane.k_acc, designs["y"].plane.k_acc])
         self.lim = limits
         self.intent = intent
+        if not (math.isfinite(compliance) and compliance >= 0):
+            raise ValueError(f"compliance must be finite and >= 0, got {compliance!r}")
+        self.compliance = float(compliance)
         self.mode = "off"
         self.station = np.zeros(2)
         self.v_cmd = np.zeros(2)
         self.v_ref = np.zeros(2)
         self.a_ref = np.zeros(2)
+        self.frame_rate = 0.0
+        self.lean_bias = np.zeros(2)           # plane leans (rad): what the floor needs
         self.x_ref = np.zeros(2)
         self.reference: Reference | None = None
         self.ref_t0 = 0.0
@@ -156,9 +178,24 @@ class OuterLoop:
     def off(self):
         self.mode = "off"
 
+    def reset_bias(self) -> None:
+        """Forget the lean bias (a new start: another floor maybe)."""
+        self.lean_bias = np.zeros(2)
+
+    def _integrate_bias(self, err, v, dt: float) -> None:
+        lim = self.lim
+        if (lim.station_integral_time > 0 and math.hypot(*err) <= lim.bias_band
+                and math.hypot(*v) <= lim.bias_max_speed):
+            self.lean_bias = saturate_norm(self.lean_bias + self.kp * err * dt
+                                           / lim.station_integral_time, lim.max_lean_bias)
+
     def keep_station(self, point) -> None:
         self.mode = "station_keep"
         self.station = np.asarray(point, dtype=float).copy()
+
+    def comply(self) -> None:
+        """Follow pushes: damp the ball velocity, keep no station (learn)."""
+        self.mode = "compliant"
 
     def stop(self, p, v) -> None:
         """Stopping controller: decelerate to rest, then keep station there."""
@@ -176,8 +213,11 @@ class OuterLoop:
             self._start_velocity(p, v)
         self.mode = "velocity"
 
-    def set_velocity(self, v) -> None:
+    def set_velocity(self, v, frame_rate: float = 0.0) -> None:
+        """Command velocity ``v`` (m/s, odom); ``frame_rate`` (rad/s): the rate at which
+        the frame it was given in turns (teleop: the heading's)."""
         self.v_cmd = saturate_norm(v, self.lim.max_velocity)
+        self.frame_rate = float(frame_rate)
 
     def follow(self, ref: Reference, t0: float) -> None:
         self.reference = ref
@@ -185,7 +225,15 @@ class OuterLoop:
         self.mode = "trajectory"
 
     # ------------------------------------------------------------------ the law
+    def _turn_reference(self, dt: float) -> None:
+        """Turn the reference with the command's frame (teleop: the heading)."""
+        c, s = math.cos(self.frame_rate * dt), math.sin(self.frame_rate * dt)
+        R = np.array([[c, -s], [s, c]])
+        self.v_ref, self.a_ref = R @ self.v_ref, R @ self.a_ref
+
     def _velocity_reference(self, dt: float) -> None:
+        if self.frame_rate and self.mode == "velocity":
+            self._turn_reference(dt)
         a_des = saturate_norm(self.lim.velocity_gain * (self.v_cmd - self.v_ref), self.lim.max_accel)
         da = saturate_norm(a_des - self.a_ref, self.lim.max_jerk * dt)
         self.a_ref = self.a_ref + da
@@ -202,9 +250,10 @@ class OuterLoop:
         """Desired body angles for this period (None when off).
 
         ``lean_offset`` (plane leans) is added in station keeping and velocity control
-        (e.g. ``ArmCompensation``; a planned reference already contains the arms' effect).
+        (e.g. ``ArmCompensation``; a planned reference already contains the arms' effect);
+        the lean bias in every law.
         """
-        off = np.zeros(2) if lean_offset is None else np.asarray(lean_offset, dtype=float)
+        off = self.lean_bias + (0.0 if lean_offset is None else np.asarray(lean_offset, dtype=float))
         p = np.asarray(p, dtype=float)
         v = np.asarray(v, dtype=float)
         self.events = []
@@ -220,17 +269,23 @@ class OuterLoop:
                 math.hypot(v[0], v[1]) < 0.02
             if settled and math.hypot(*self.v_ref) < 1e-3:
                 self.keep_station(p)
-                self.events.append(f"station point moved to ({p[0]:.3f}, {p[1]:.3f})")
+                self.events.append(f"stopped: station point moved to ({p[0]:.3f}, {p[1]:.3f})")
         if self.mode == "station_keep":
             err = saturate_norm(self.station - p, self.lim.max_position_error)
+            self._integrate_bias(err, v, dt)
             lean = off + self.kp * err - self.kd * v
             return self._saturate(lean, self.lim.max_lean)
+        if self.mode == "compliant":
+            return self._saturate(off - self.compliance * self.kd * v, self.lim.max_lean)
         if self.mode in ("velocity", "stopping"):
             self._velocity_reference(dt)
             integral = self.x_ref - p
             clipped = saturate_norm(integral, self.lim.max_position_error)
             self.x_ref = p + clipped
-            lean_ff = self.a_ref / self.k_acc
+            a_ff = self.a_ref
+            if self.frame_rate and self.mode == "velocity":
+                a_ff = a_ff + self.frame_rate * np.array([-self.v_ref[1], self.v_ref[0]])
+            lean_ff = a_ff / self.k_acc
             lean = off + lean_ff + self.kd * (self.v_ref - v) + self.kp * clipped
             return self._saturate(lean, self.lim.max_lean)
         if self.mode == "trajectory":
@@ -245,7 +300,8 @@ class OuterLoop:
                 self.keep_station(ref.position[-1])
                 self.events.append("reference trajectory finished; keeping station at its end")
                 plan_rate = plan_accel = None
-            return self._saturate(plan + comp, self.lim.max_lean_trajectory, plan_rate, plan_accel)
+            return self._saturate(plan + comp + self.lean_bias, self.lim.max_lean_trajectory,
+                                  plan_rate, plan_accel)
         raise ValueError(f"unknown outer-loop mode {self.mode!r}")
 
     def _saturate(self, lean, limit, rate=None, accel=None) -> AngleCommand:

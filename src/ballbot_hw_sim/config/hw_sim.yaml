@@ -23,7 +23,10 @@ hw_sim:
     friction: true               # ball friction D_c, D_v of the model (eq. 3.6)
     coulomb_smoothing: 0.01      # rad/s, tanh width of the Coulomb sign (numerical, 0 = exact sign)
     diagnostics_period: 1.0      # s between periodic diagnostics (events are published at once)
-    initial:                     # state at start-up (as hw_sim/reset)
+    floor:                       # an inclined floor (ramp), see floor.py; map frame
+      incline: 0.0               # rad, up to 0.0873 (5 deg); 0: the map's (its YAML's incline), flat without
+      incline_direction: 0.0     # rad, the direction in which the floor rises
+    initial:                     # state at start-up (as hw_sim/reset); roll, pitch from the vertical
       x: 0.5
       y: 0.5
       yaw: 0.0
@@ -51,6 +54,13 @@ hw_sim:
       max_force: 1000.0          # N, largest accepted push
       max_duration: 10.0         # s
       max_height: 1.5            # m above the ball centre (body about 1.5 m tall)
+    contacts:                    # the body and ball against the map's walls and the dynamic obstacles (contacts.py)
+      enabled: true
+      stiffness: 100000.0        # N/m, contact spring (2.3 cm at 1 m/s for the whole robot)
+      damping: 1000.0            # N s/m, contact damper, only while penetrating (assumed)
+      friction: 0.4              # Coulomb coefficient, body shell / ball coat on a wall (assumed)
+      friction_smoothing: 0.01   # m/s, sliding speed at which friction reaches its Coulomb value
+      margin: 0.05               # m, obstacles this far beyond touching are contact planes for the period
     imu:                         # mounted where the robot description says (robot.yaml)
       orientation_noise: 0.0002  # rad, std of the filtered roll/pitch/yaw
       orientation_bias: [0.0, 0.0, 0.0]   # rad, roll, pitch, yaw
