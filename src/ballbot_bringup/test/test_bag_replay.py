@@ -152,10 +152,11 @@ def _inputs_from_graph_run(bag, out):
     return ticks
 
 
-def _play(ros, bag, publishers_ready):
+def _play(ros, bag, publishers_ready, rate=1.0):
     """Replay the inputs of ``bag`` in this process once ``publishers_ready(player)``."""
     from ballbot_bringup.bag import Player
-    player = Player(bag, INPUTS, context=ros.context, delay=0.2, log=lambda text: None)
+    player = Player(bag, INPUTS, context=ros.context, delay=0.2, rate=rate,
+                    log=lambda text: None)
     try:
         ros.wait_for(lambda: publishers_ready(player), 20, "subscribers of the replay")
         return player.run()
@@ -239,8 +240,10 @@ def test_replayed_inputs_reproduce_real_balance_controller(graph, ros, tmp_path)
     ctl2 = graph.start("ballbot_control", "balance_controller", name="balance_controller2",
                        params=params)
     ros.wait_for(lambda: node.count_publishers("ball_motor_cmd") >= 1, 30, "balance_controller")
+    # at half speed: this process plays and listens, and the controller's writer keeps
+    # 10 commands (50 ms at 200 Hz) for a listener that falls behind on a loaded machine
     _play(ros, live_bag, lambda p: all(pub.get_subscription_count() >= 1
-                                       for pub in p.publishers.values()))
+                                       for pub in p.publishers.values()), rate=0.5)
     ros.wait_for(lambda: len(replayed) >= len(live), 10,
                  f"{len(live)} replayed commands (got {len(replayed)})")
     time.sleep(0.2)   # nothing more may come
