@@ -24,6 +24,7 @@ Every figure comes from the simulator's ground truth or hw_sim's own counters.
 """
 from __future__ import annotations
 
+import contextlib
 import math
 import os
 import subprocess
@@ -64,24 +65,38 @@ def _diag(g, key: str) -> float:
     return float(g.rec.diagnostics.get("hw_sim: timing", {}).get(key, "nan"))
 
 
-def _realtime(layout: str, rate: float, wall_seconds: float, hog: bool) -> dict:
+def _realtime(layout: str, rate: float, wall_seconds: float, hogs: int,
+              record_states: bool = False) -> dict:
+    """Missed periods (hw_sim's own counters) over ``wall_seconds`` with ``hogs`` CPU
+    hog processes beside the graph; with ``record_states`` also the balance quality in
+    that window from the ground truth (peak lean, deg; largest ball distance, mm)."""
     with GraphRun(rate=rate, lockstep=False, legs_down=False, compose=layout,
-                  record_states=False) as g:
+                  record_states=record_states) as g:
         g.wait_started()
         g.advance(g.now() + 1.0)
         time.sleep(1.2)                 # a fresh "hw_sim: timing" (once a simulated second)
         before = {k: _diag(g, k) for k in ("ball_cmd_late", "deadline_misses", "ball_cmd_periods")}
-        if hog:
-            with Hog():
-                time.sleep(wall_seconds)
-        else:
+        t0 = g.now()
+        with contextlib.ExitStack() as stack:
+            for _ in range(int(hogs)):
+                stack.enter_context(Hog())
             time.sleep(wall_seconds)
+        t1 = g.now()
         time.sleep(1.2)
         after = {k: _diag(g, k) - before[k] for k in before}
         out = {"periods": after["ball_cmd_periods"], "late": after["ball_cmd_late"],
                "deadline": after["deadline_misses"],
                "latency_p99_ms": _diag(g, "ball_cmd_latency_p99_ms"),
-               "rtf": _diag(g, "achieved_real_time_factor"), "fallen": g.latest_status == "fallen"}
+               "rtf": _diag(g, "achieved_real_time_factor"),
+               "fallen": g.latest_status == "fallen", "watchdog": g.latest_status == "watchdog",
+               "sim_s": t1 - t0}
+        if record_states:
+            a = g.rec.arrays(t0, t1)
+            x0, y0 = (float(a["x"][0]), float(a["y"][0])) if len(a["t"]) else (math.nan, math.nan)
+            out["peak_lean_deg"] = float(_lean_deg(a).max()) if len(a["t"]) else math.nan
+            out["ball_mm"] = (float(1e3 * np.hypot(a["x"] - x0, a["y"] - y0).max())
+                              if len(a["t"]) else math.nan)
+            out["samples"] = len(a["t"])
     out["missed"] = (out["late"] + out["deadline"]) / out["periods"] if out["periods"] else math.nan
     return out
 
