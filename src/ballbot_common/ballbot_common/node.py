@@ -10,6 +10,13 @@ What it adds to ``rclpy.node.Node``:
   names the recorder node), whose first publish waits until the recorder subscribes:
   DDS drops what is published before a subscription has matched.
 * In-process delivery between the nodes of one process (below).
+* Input checks: every message a subscription takes from DDS and every service request
+  passes ``ballbot_common.input_check`` (NaN, inf, absurd values, negative stamps and
+  durations, stamps from the future, wrong frames, unknown modes, oversized arrays);
+  a message that fails is dropped, a request answered ``success=False`` with the
+  reason, and both logged naming the topic and the field (``input_rejections``
+  counts them per topic, for the node's diagnostics). Messages handed over in-process
+  by the nodes of one process come from the stack itself and are not checked again.
 
 In-process delivery. rclpy (unlike rclcpp) sends every message through DDS even between
 nodes of one process: serialized, handed to the middleware, taken and deserialized
@@ -33,6 +40,7 @@ subscription, a volatile one not a transient-local one (as in DDS). Subscription
 from __future__ import annotations
 
 import inspect
+import math
 import os
 import threading
 import time
@@ -42,6 +50,7 @@ from typing import Any, Callable
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, ReliabilityPolicy
 
+from . import input_check
 from .node_params import declare_from_config
 
 __all__ = ["BallbotNode", "publication_counts", "LocalTopics", "WAIT_ENV"]
@@ -49,6 +58,7 @@ __all__ = ["BallbotNode", "publication_counts", "LocalTopics", "WAIT_ENV"]
 WAIT_ENV = "BALLBOT_WAIT_FOR_SUBSCRIBER"
 WAIT_TIMEOUT = 20.0                  # s the first publish waits for the recorder
 FOREIGN_CHECK_PERIOD = 0.5           # s between graph queries for outside publishers
+REJECTION_LOG_PERIOD = 5.0           # s between log lines of one kind of rejected input
 _REGISTRIES: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
 
 
@@ -183,7 +193,36 @@ class BallbotNode(Node):
         super().__init__(node_name, **kwargs)
         self.local_topics = LocalTopics.of(self.context)
         self.counted: list[_Publisher] = []
+        #: topic or service -> [rejected messages, the latest reason]
+        self.input_rejections: dict[str, list] = {}
+        self._rejection_logged: dict[tuple, float] = {}
         self._ballbot_ready = True
+
+    # -- input checks ----------------------------------------------------------------
+    def input_problem(self, name: str, msg, table=None) -> str | None:
+        """The input check of ``msg`` on topic or service ``name`` (None: accepted);
+        a problem is counted and logged (the first of each kind at once, then at most
+        every REJECTION_LOG_PERIOD s)."""
+        table = input_check.TOPICS if table is None else table
+        problem = input_check.check(msg, input_check.rules_for(name, table),
+                                    self.get_clock().now().nanoseconds)
+        if problem is None:
+            return None
+        entry = self.input_rejections.setdefault(name, [0, ""])
+        entry[0] += 1
+        entry[1] = problem
+        field_path, _, reason = problem.partition(": ")
+        key = (name, field_path, reason.split(" ", 1)[0])
+        now = time.monotonic()
+        if now - self._rejection_logged.get(key, -math.inf) >= REJECTION_LOG_PERIOD:
+            self._rejection_logged[key] = now
+            self.get_logger().warning(f"{name}: rejected ({entry[0]} so far): {problem}")
+        return problem
+
+    def rejection_summary(self) -> str:
+        """One line of the rejected inputs per topic, for diagnostics ('' when none)."""
+        return "; ".join(f"{name}: {n} rejected, last {last}"
+                         for name, (n, last) in sorted(self.input_rejections.items()))
 
     # -- parameters ------------------------------------------------------------------
     def declare_config(self, package: str, descriptions: dict[str, str],
@@ -209,17 +248,26 @@ class BallbotNode(Node):
             publisher = publisher.handle
         return super().destroy_publisher(publisher)
 
-    def create_subscription(self, msg_type, topic, callback, qos_profile, *, raw=False, **kwargs):
+    def create_subscription(self, msg_type, topic, callback, qos_profile, *, raw=False,
+                            on_rejected=None, **kwargs):
+        """rclpy's, with in-process delivery and the input check (module doc);
+        ``on_rejected(msg, problem)`` is called for a message the check refused."""
         plain = (self._ballbot_ready and not raw
                  and len(inspect.signature(callback).parameters) == 1)
         if not plain:
             return super().create_subscription(msg_type, topic, callback, qos_profile, raw=raw, **kwargs)
         topics = self.local_topics
         name_holder = []
+        rule_name = topic
 
         def from_dds(msg):
             if topics.is_local_copy(self, name_holder[0]):
                 return                          # delivered in-process already
+            problem = self.input_problem(rule_name, msg)
+            if problem is not None:
+                if on_rejected is not None:
+                    on_rejected(msg, problem)
+                return
             callback(msg)
 
         sub = super().create_subscription(msg_type, topic, from_dds, qos_profile, **kwargs)
@@ -227,6 +275,26 @@ class BallbotNode(Node):
         topics.add_subscription(sub.topic_name, _LocalSub(callback, msg_type, sub.qos_profile))
         sub._ballbot_local_callback = callback
         return sub
+
+    def create_service(self, srv_type, srv_name, callback, **kwargs):
+        if not self._ballbot_ready:
+            return super().create_service(srv_type, srv_name, callback, **kwargs)
+        holder = []
+
+        def checked(request, response):
+            name = holder[0] if holder else srv_name
+            problem = self.input_problem(name, request, input_check.SERVICES)
+            if problem is None:
+                return callback(request, response)
+            if hasattr(response, "success"):
+                response.success = False
+            if hasattr(response, "message"):
+                response.message = f"rejected: {problem}"
+            return response
+
+        service = super().create_service(srv_type, srv_name, checked, **kwargs)
+        holder.append(self.resolve_service_name(srv_name).lstrip("/"))
+        return service
 
     def destroy_subscription(self, subscription) -> bool:
         callback = getattr(subscription, "_ballbot_local_callback", None)

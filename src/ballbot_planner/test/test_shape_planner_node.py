@@ -67,7 +67,7 @@ def test_plan_service_and_publication(planner_node):
 
 
 @pytest.mark.parametrize("fields,needle", [
-    ({"waypoints": [0.0, 0.0, float("nan"), 0.0]}, "waypoints must be finite"),
+    ({"waypoints": [0.0, 0.0, float("nan"), 0.0]}, "waypoints[2]: not finite"),
     ({"waypoint_times": [0.0, 2.0]}, "acceleration_bound_body"),
     ({"weights": [0.5, 0.5]}, "weights"),
     ({"waypoints": [0.0, 0.0, 2.0]}, "waypoints must have"),

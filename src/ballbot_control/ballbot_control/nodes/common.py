@@ -90,9 +90,12 @@ class ControllerNode(BallbotNode):
         if faults:
             status.level = DiagnosticStatus.ERROR
             status.message = "; ".join(f"{k}: {v}" for k, v in sorted(faults.items()))
-        elif self.warnings:
+        elif self.warnings or self.input_rejections:
             status.level = DiagnosticStatus.WARN
-            status.message = "; ".join(f"{k}: {v}" for k, v in sorted(self.warnings.items()))
+            warnings = {**self.warnings}
+            if self.input_rejections:
+                warnings["inputs rejected"] = self.rejection_summary()
+            status.message = "; ".join(f"{k}: {v}" for k, v in sorted(warnings.items()))
         else:
             status.level, status.message = DiagnosticStatus.OK, "ok"
         for k, v in {**self.stats.summary(), **self.extra_diagnostics()}.items():

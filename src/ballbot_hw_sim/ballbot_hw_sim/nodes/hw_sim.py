@@ -193,7 +193,8 @@ class HwSimNode(BallbotNode):
         self.pub_truth = self.create_publisher(BallbotState, "ground_truth/state", qos.CONTROL)
         self.pub_push = self.create_publisher(WrenchStamped, "hw_sim/disturbance", 10)
         self.pub_diag = self.create_publisher(DiagnosticArray, "diagnostics", 10)
-        self.create_subscription(BallMotorCommand, "ball_motor_cmd", self._on_ball, qos.CONTROL)
+        self.create_subscription(BallMotorCommand, "ball_motor_cmd", self._on_ball, qos.CONTROL,
+                                 on_rejected=self._on_ball_rejected)
         self.create_subscription(YawCommand, "yaw_cmd", self._on_yaw, qos.CONTROL)
         self.create_subscription(LegCommand, "leg_cmd", self._on_legs, qos.CONTROL)
         self.create_subscription(ArmCommand, "arm_cmd", self._on_arms, qos.CONTROL)
@@ -235,6 +236,17 @@ class HwSimNode(BallbotNode):
         """A refused command still answers its tick (lockstep goes on with the currents
         held; the watchdog counts only valid commands)."""
         self._count(self.sim.set_ball_currents(list(msg.currents)))
+        self._answered(msg)
+
+    def _on_ball_rejected(self, msg: BallMotorCommand, problem: str) -> None:
+        """A command the input check refused (BallbotNode): counted and reported as
+        refused; it answers its tick unless its stamp is what is wrong."""
+        self.counts["refused"] += 1
+        self.window["error"].append(f"ball_motor_cmd refused: {problem}")
+        if not problem.startswith("header."):
+            self._answered(msg)
+
+    def _answered(self, msg: BallMotorCommand) -> None:
         k = stamp_ns(msg.header.stamp)
         self.ball_cmd_ns = max(self.ball_cmd_ns, k)
         self.latency.answered(k)
@@ -446,8 +458,11 @@ class HwSimNode(BallbotNode):
         cmd = DiagnosticStatus(name="hw_sim: commands", hardware_id="ballbot_sim")
         cmd_errors = [e for e in errors if "refused" in e]
         cmd_warns = [w for w in warns if "saturated" in w]
+        rejected = self.rejection_summary()
         if cmd_errors:
             cmd.level, cmd.message = DiagnosticStatus.ERROR, cmd_errors[-1]
+        elif rejected:
+            cmd.level, cmd.message = DiagnosticStatus.WARN, f"inputs rejected: {rejected}"
         elif cmd_warns:
             cmd.level, cmd.message = DiagnosticStatus.WARN, cmd_warns[-1]
         else:
@@ -455,7 +470,9 @@ class HwSimNode(BallbotNode):
         cmd.values = [KeyValue(key="refused_total", value=str(self.counts["refused"])),
                       KeyValue(key="saturated_total", value=str(self.counts["saturated"])),
                       KeyValue(key="refused_since_last", value=str(len(cmd_errors))),
-                      KeyValue(key="saturated_since_last", value=str(len(cmd_warns)))]
+                      KeyValue(key="saturated_since_last", value=str(len(cmd_warns))),
+                      KeyValue(key="inputs_rejected_total",
+                               value=str(sum(n for n, _ in self.input_rejections.values())))]
         safety = DiagnosticStatus(name="hw_sim: safety", hardware_id="ballbot_sim")
         status = self.sim.status
         safety_msgs = [e for e in errors if "watchdog" in e or "fallen" in e]
