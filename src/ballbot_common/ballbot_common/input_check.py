@@ -147,13 +147,14 @@ def _walk(msg, prefix: str, rules: Rules) -> None:
             _sequence(path, cat, value, rules)
 
 
-def _number(path: str, value: float, rules: Rules) -> None:
+def _number(path: str, value: float, rules: Rules, generic: str | None = None) -> None:
+    """``generic``: the rules' name of the field (an array's, for its elements)."""
     if -MAX_ABS <= value <= MAX_ABS:             # the common case (False for NaN)
-        if value < 0.0 and rules.non_negative and _generic(path) in rules.non_negative:
+        if value < 0.0 and rules.non_negative and (generic or _generic(path)) in rules.non_negative:
             raise _Problem(f"{path}: negative ({value:g})")
         return
     if not math.isfinite(value):
-        if _generic(path) in rules.nonfinite_ok:
+        if (generic or _generic(path)) in rules.nonfinite_ok:
             return
         raise _Problem(f"{path}: not finite ({value})")
     raise _Problem(f"{path}: {value:g} is beyond any plausible value (|x| <= {MAX_ABS:g})")
@@ -184,7 +185,7 @@ def _sequence(path: str, cat: str, value, rules: Rules) -> None:
     elif item == "float" and n:
         if n <= 32:
             for i, x in enumerate(value):
-                _number(f"{path}[{i}]", float(x), rules)
+                _number(f"{path}[{i}]", float(x), rules, generic)
         else:
             _floats(path, value, rules)
 
@@ -246,7 +247,7 @@ SERVICES: dict[str, Rules] = {
     "hw_sim/reset": Rules(),
     "hw_sim/set_obstacles": Rules(non_negative=("obstacles[].radius", "obstacles[].size_x",
                                                 "obstacles[].size_y")),
-    "set_mode": Rules(),
+    "set_mode": Rules(choices={"mode": MODES}),
     "shape_planner/plan": Rules(non_negative=("sample_period", "waypoint_times", "weights",
                                               "weight_switch_times", "phase_weights")),
     "localizer/global_localization": Rules(),

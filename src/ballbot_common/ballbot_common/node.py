@@ -42,6 +42,7 @@ from __future__ import annotations
 import inspect
 import math
 import os
+import re
 import threading
 import time
 import weakref
@@ -59,6 +60,7 @@ WAIT_ENV = "BALLBOT_WAIT_FOR_SUBSCRIBER"
 WAIT_TIMEOUT = 20.0                  # s the first publish waits for the recorder
 FOREIGN_CHECK_PERIOD = 0.5           # s between graph queries for outside publishers
 REJECTION_LOG_PERIOD = 5.0           # s between log lines of one kind of rejected input
+_NUMBER = re.compile(r"\d+(\.\d+)?(e[+-]?\d+)?")  # a reason without its numbers: its kind
 _REGISTRIES: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
 
 
@@ -212,7 +214,7 @@ class BallbotNode(Node):
         entry[0] += 1
         entry[1] = problem
         field_path, _, reason = problem.partition(": ")
-        key = (name, field_path, reason.split(" ", 1)[0])
+        key = (name, field_path, _NUMBER.sub("", reason))
         now = time.monotonic()
         if now - self._rejection_logged.get(key, -math.inf) >= REJECTION_LOG_PERIOD:
             self._rejection_logged[key] = now
@@ -252,8 +254,9 @@ class BallbotNode(Node):
                             on_rejected=None, **kwargs):
         """rclpy's, with in-process delivery and the input check (module doc);
         ``on_rejected(msg, problem)`` is called for a message the check refused."""
-        plain = (self._ballbot_ready and not raw
-                 and len(inspect.signature(callback).parameters) == 1)
+        required = [p for p in inspect.signature(callback).parameters.values()
+                    if p.default is inspect.Parameter.empty]
+        plain = self._ballbot_ready and not raw and len(required) == 1
         if not plain:
             return super().create_subscription(msg_type, topic, callback, qos_profile, raw=raw, **kwargs)
         topics = self.local_topics
