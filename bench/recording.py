@@ -50,12 +50,28 @@ def _sim_clock(context):
     return node, now
 
 
+def counts_and_bag(launch, counts_dir: Path, bag: Path) -> tuple[dict, dict, dict]:
+    """After ``launch`` stopped: ({topic: published by all nodes}, {topic: in the bag},
+    {node: {topic: published}}); every node of the launch must have written its counts."""
+    from ballbot_bringup import bagio
+    from ballbot_common.node_main import read_counts
+
+    published: dict[str, int] = {}
+    by_node = read_counts(counts_dir)
+    missing = sorted({s.name for s in launch.nodes} - {n.strip("/") for n in by_node})
+    if missing:
+        raise AssertionError(f"no publication counts from {missing} (in {counts_dir})")
+    for topics in by_node.values():
+        for topic, n in topics.items():
+            published[topic] = published.get(topic, 0) + n
+    recorded = {t.name: t.count for t in bagio.bag_info(bag).topics}
+    return published, recorded, by_node
+
+
 def measure(sim_seconds: float, workdir: Path, timeout: float = 600.0) -> dict:
     """Record the lockstep graph for ``sim_seconds``; publisher vs bag counts per topic."""
     import rclpy
-    from ballbot_bringup import bagio
     from ballbot_bringup.launcher import Launch
-    from ballbot_common.node_main import read_counts
 
     workdir = Path(workdir)
     bag, logs = workdir / "bag", workdir / "logs"
@@ -79,16 +95,7 @@ def measure(sim_seconds: float, workdir: Path, timeout: float = 600.0) -> dict:
     finally:
         codes = launch.stop()
         context.try_shutdown()
-    published: dict[str, int] = {}
-    by_node = read_counts(counts_dir)
-    missing = sorted({s.name for s in launch.nodes} - {n.strip("/") for n in by_node})
-    if missing:
-        raise AssertionError(f"no publication counts from {missing} (in {counts_dir})")
-    for topics in by_node.values():
-        for topic, n in topics.items():
-            published[topic] = published.get(topic, 0) + n
-    info = bagio.bag_info(bag)
-    recorded = {t.name: t.count for t in info.topics}
+    published, recorded, by_node = counts_and_bag(launch, counts_dir, bag)
     lost = {t: n - recorded.get(t, 0) for t, n in published.items() if recorded.get(t, 0) < n}
     extra = {t: recorded.get(t, 0) - n for t, n in published.items()
              if recorded.get(t, 0) > n}

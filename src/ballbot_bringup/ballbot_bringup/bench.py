@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import datetime as _dt
 import importlib.util
+import inspect
 import json
 import math
 import os
@@ -40,7 +41,7 @@ def available(root: Path) -> list[str]:
     return sorted(p.stem for p in (root / "bench").glob("*.py") if not p.stem.startswith("_"))
 
 
-def run_one(root: Path, name: str, quick: bool = False) -> dict:
+def run_one(root: Path, name: str, quick: bool = False, minutes: float | None = None) -> dict:
     path = root / "bench" / f"{name}.py"
     if not path.exists():
         raise FileNotFoundError(f"no benchmark '{name}' (available: {', '.join(available(root))})")
@@ -49,10 +50,16 @@ def run_one(root: Path, name: str, quick: bool = False) -> dict:
     sys.path.insert(0, str(path.parent))
     try:
         spec.loader.exec_module(module)
-        records = module.run(quick=quick)
+        if minutes is not None:
+            if "minutes" not in inspect.signature(module.run).parameters:
+                raise ValueError(f"benchmark {name} takes no --minutes")
+            records = module.run(quick=quick, minutes=minutes)
+        else:
+            records = module.run(quick=quick)
     finally:
         sys.path.remove(str(path.parent))
-    command = f"./ballbot bench {name}" + (" --quick" if quick else "")
+    command = (f"./ballbot bench {name}" + (" --quick" if quick else "")
+               + (f" --minutes {minutes:g}" if minutes is not None else ""))
     results = []
     for r in records:
         for key in ("metric", "value", "unit", "better"):
@@ -75,7 +82,7 @@ def print_table(report: dict) -> None:
         print(f"{r['metric']:58s} {r['value']:12.5g} {r['unit']:6s} {target:>10s}  {flag}")
 
 
-def main(root: Path, names: list[str], quick: bool = False) -> int:
+def main(root: Path, names: list[str], quick: bool = False, minutes: float | None = None) -> int:
     names = names or available(root)
     if not names:
         print("ballbot bench: no benchmarks under bench/", file=sys.stderr)
@@ -84,12 +91,14 @@ def main(root: Path, names: list[str], quick: bool = False) -> int:
     out_dir.mkdir(parents=True, exist_ok=True)
     for name in names:
         try:
-            report = run_one(root, name, quick=quick)
-        except FileNotFoundError as exc:
+            report = run_one(root, name, quick=quick, minutes=minutes)
+        except (FileNotFoundError, ValueError) as exc:
             print(f"ballbot bench: {exc}", file=sys.stderr)
             return 1
         print_table(report)
         target = out_dir / (f"{name}.quick.json" if quick else f"{name}.json")
+        if minutes is not None:
+            target = target.with_name(f"{name}.{minutes:g}min.json")
         target.write_text(json.dumps(report, indent=2) + "\n")
         print(f"wrote {target.relative_to(root)}")
     return 0

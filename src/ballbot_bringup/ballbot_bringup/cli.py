@@ -80,7 +80,7 @@ def cmd_test(args: argparse.Namespace) -> int:
 
 def cmd_bench(args: argparse.Namespace) -> int:
     from . import bench
-    return bench.main(repo_root(), args.names, quick=args.quick)
+    return bench.main(repo_root(), args.names, quick=args.quick, minutes=args.minutes)
 
 
 def cmd_goal(args: argparse.Namespace) -> int:
@@ -195,6 +195,8 @@ def build_parser() -> argparse.ArgumentParser:
                                    "write bench/results/NAME.json.")
     p.add_argument("names", nargs="*", metavar="NAME")
     p.add_argument("--quick", action="store_true", help="tiny sizes (smoke test)")
+    p.add_argument("--minutes", type=float, default=None,
+                   help="duration of a timed benchmark (those whose run() takes minutes=)")
     p.set_defaults(func=cmd_bench)
     return parser
 

@@ -66,6 +66,7 @@ class ArmJointConfig:
 @dataclass(frozen=True)
 class SafetyConfig:
     watchdog_timeout: float     # s (simulated) without a ball command: motors off, legs down
+    command_timeout: float      # s (simulated) without a yaw, leg or arm command: that actuator off
     fall_angle: float           # rad, lean at which the robot has fallen (latched)
 
 

@@ -138,8 +138,10 @@ class Simulator:
                                      + [enc.leg_resolution] * 3
                                      + ([enc.arm_resolution] * 4 if self.has_arms else []))
         self._watchdog_ticks = int(round(cfg.safety.watchdog_timeout * cfg.physics_rate))
+        self._command_ticks = int(round(cfg.safety.command_timeout * cfg.physics_rate))
         self._cos_fall = math.cos(cfg.safety.fall_angle)
         self._zero4 = np.zeros(4)
+        self._zero3 = np.zeros(3)
         self._drive_currents = None
         self._drive_forces = None
         p = self.params
@@ -235,6 +237,9 @@ class Simulator:
         self.applied = dict(currents=np.zeros(4), tau_yaw=0.0, v_leg=np.zeros(3),
                             arm_torque=np.zeros(4))
         self.last_ball_cmd_tick = self.tick
+        #: actuator -> tick of its latest valid command (yaw, legs, arms)
+        self.last_cmd_tick = {"yaw_cmd": self.tick, "leg_cmd": self.tick, "arm_cmd": self.tick}
+        self.silent: set[str] = set()           # actuators stopped for want of commands
         self.watchdog = False
         self.fallen = False
         self.events: list[tuple[str, str]] = []     # (level, text) since last take_events()
@@ -347,6 +352,29 @@ class Simulator:
             self.events.append(("info", "watchdog cleared: ball commands resumed"))
         return CommandResult(True, sat)
 
+    def _commanded(self, actuator: str) -> None:
+        self.last_cmd_tick[actuator] = self.tick
+        if actuator in self.silent:
+            self.silent.discard(actuator)
+            self._event("info", f"{actuator} resumed")
+
+    def _silence(self) -> None:
+        """Stop each actuator (yaw, legs, arms) whose commands stopped for
+        ``safety.command_timeout`` (a dead or stalled controller must not leave its last
+        torque or speed applied), reported once per silence."""
+        for actuator, last in self.last_cmd_tick.items():
+            if (actuator not in self.silent and self.tick - last >= self._command_ticks
+                    and (actuator != "arm_cmd" or self.has_arms)):
+                self.silent.add(actuator)
+                self._event("error", f"{actuator} silent for {(self.tick - last) * self.dt:.3f} s: "
+                                     "actuator stopped")
+        if "yaw_cmd" in self.silent:
+            self.tau_yaw = 0.0
+        if "leg_cmd" in self.silent:
+            self.v_leg = self._zero3
+        if "arm_cmd" in self.silent:
+            self.arm_torque = self._zero4
+
     def set_yaw_torque(self, torque: float) -> CommandResult:
         try:
             value = float(torque)
@@ -359,6 +387,7 @@ class Simulator:
         if sat:
             self._event("warn", f"yaw_cmd torque saturated at +-{limit:g}: {value!r}")
         self.tau_yaw = max(-limit, min(limit, value))
+        self._commanded("yaw_cmd")
         return CommandResult(True, sat)
 
     def set_leg_velocities(self, velocities: Sequence[float]) -> CommandResult:
@@ -369,6 +398,7 @@ class Simulator:
         if arr.size != 3 or not np.all(np.isfinite(arr)):
             return self._refuse(f"leg_cmd refused: expected 3 finite speeds, got {arr.tolist()}")
         self.v_leg, sat = self._saturate(arr, self.robot.leg_max_speed, "leg_cmd speeds")
+        self._commanded("leg_cmd")
         return CommandResult(True, sat)
 
     def set_arm_torques(self, names: Sequence[str], efforts: Sequence[float]) -> CommandResult:
@@ -391,6 +421,7 @@ class Simulator:
         for nm, value in zip(names, arr):
             torque[ARM_JOINTS.index(nm)] = value
         self.arm_torque = torque
+        self._commanded("arm_cmd")
         return CommandResult(True, sat)
 
     def apply_disturbance(self, force_x: float, force_y: float, duration: float,
@@ -458,6 +489,8 @@ class Simulator:
             self.events.append(("error", f"watchdog: no ball motor command for "
                                          f"{(self.tick - self.last_ball_cmd_tick) * self.dt:.3f} s: "
                                          f"motors off, legs deploying"))
+        if self.silent or self.tick % self.substeps == 0:
+            self._silence()
         if self.watchdog:
             currents = self._zero4
             tau_yaw, arm = 0.0, self._zero4

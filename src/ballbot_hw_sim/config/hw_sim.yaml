@@ -45,6 +45,7 @@ hw_sim:
       limit_damping: 20.0        # N m s/rad
     safety:
       watchdog_timeout: 0.05     # s without a ball command: motors off, legs down
+      command_timeout: 0.1       # s without a yaw, leg or arm command: that actuator stops
       fall_angle: 0.5235987755982988  # rad (30 deg) body lean at which the robot has fallen
     disturbance:
       max_force: 1000.0          # N, largest accepted push

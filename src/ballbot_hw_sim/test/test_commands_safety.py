@@ -46,6 +46,7 @@ def test_arm_commands_and_limits():
     assert r.accepted and r.saturated
     for _ in range(400):                                     # 2 s pushing the left arm forward
         sim.set_ball_currents([0.0] * 4)
+        sim.set_arm_torques(["arm_left_1", "arm_right_1"], [50.0, 5.0])   # every period
         m = sim.step_control()
     arms = sim.ground_truth()["arms"]
     assert arms[0] > 1.5                                     # swung forward ...
@@ -78,6 +79,36 @@ def test_watchdog_cuts_motors_and_deploys_legs():
     assert np.all(sim.leg_positions > before)
     assert sim.set_ball_currents([0.0] * 4).accepted
     assert sim.status == "ok"
+
+
+def test_a_silent_yaw_or_leg_controller_stops_its_actuator():
+    """A yaw or leg controller that stops answering (dead, stalled) must not leave its
+    last torque or speed applied: after command_timeout (simulated) that actuator is
+    stopped and reported once; the ball motors, still commanded, keep balancing; the
+    next command restores it."""
+    sim = make(**{"initial.legs_down": False})
+    timeout = sim.config.safety.command_timeout
+    for _ in range(4):
+        sim.set_ball_currents([0.0] * 4)
+        sim.set_yaw_torque(3.0)
+        sim.set_leg_velocities([-0.01] * 3)
+        sim.step_control()
+    sim.take_events()
+    t_last, stopped = sim.time, None
+    for _ in range(int(2 * timeout * sim.control_rate)):
+        sim.set_ball_currents([0.0] * 4)              # only the ball commands go on
+        sim.step_control()
+        if stopped is None and sim.applied["tau_yaw"] == 0.0:
+            stopped = sim.time
+    assert stopped is not None and timeout - 1e-9 <= stopped - t_last <= timeout + 2.0 / sim.control_rate
+    assert np.all(sim.applied["v_leg"] == 0.0) and sim.status == "ok"
+    silent = [text for level, text in sim.take_events() if level == "error" and "silent" in text]
+    assert sorted(t.split()[0] for t in silent) == ["leg_cmd", "yaw_cmd"]      # once each
+    sim.set_yaw_torque(1.0)
+    sim.set_ball_currents([0.0] * 4)
+    sim.step_control()
+    assert sim.applied["tau_yaw"] == 1.0
+    assert any("yaw_cmd resumed" in text for _, text in sim.take_events())
 
 
 def test_watchdog_deploys_legs_until_hoof_switches_close():

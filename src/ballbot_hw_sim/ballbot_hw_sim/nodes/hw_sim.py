@@ -97,6 +97,7 @@ DESCRIPTIONS = {
     "arms.limit_stiffness": "N m/rad, joint-limit stop stiffness",
     "arms.limit_damping": "N m s/rad, joint-limit stop damping",
     "safety.watchdog_timeout": "simulated s without a ball motor command before motors are cut and legs deployed",
+    "safety.command_timeout": "simulated s without a yaw, leg or arm command before that actuator is stopped (zero torque or speed), reported",
     "safety.fall_angle": "rad, body lean from vertical beyond which the robot has fallen (motors off, latched)",
     "disturbance.max_force": "N, largest accepted hw_sim/apply_disturbance force",
     "disturbance.max_duration": "s, longest accepted disturbance",
@@ -132,6 +133,7 @@ VALIDATORS = {
     "legs.stiffness": positive, "legs.damping": non_negative, "legs.switch_travel": non_negative,
     "legs.deploy_speed": positive, "arms.limit_stiffness": non_negative,
     "arms.limit_damping": non_negative, "safety.watchdog_timeout": positive,
+    "safety.command_timeout": positive,
     "safety.fall_angle": lambda v: True if 0 < v < math.pi / 2 else "must be in (0, pi/2)",
     "disturbance.max_force": positive, "disturbance.max_duration": positive,
     "disturbance.max_height": positive,
@@ -456,7 +458,7 @@ class HwSimNode(BallbotNode):
         msg.header.stamp = stamp
         errors, warns = self.window["error"], self.window["warn"]
         cmd = DiagnosticStatus(name="hw_sim: commands", hardware_id="ballbot_sim")
-        cmd_errors = [e for e in errors if "refused" in e]
+        cmd_errors = [e for e in errors if "refused" in e or "silent" in e]
         cmd_warns = [w for w in warns if "saturated" in w]
         rejected = self.rejection_summary()
         if cmd_errors:
