@@ -100,6 +100,7 @@ class Records:
     status: list = field(default_factory=list)     # (t, status)
     modes: list = field(default_factory=list)      # (t, mode)
     diagnostics: dict = field(default_factory=dict)
+    diagnostic_log: list = field(default_factory=list)   # (t, name, level, message), every one
 
     def arrays(self, t0=-math.inf, t1=math.inf, source="truth"):
         rows = [s for s in getattr(self, source) if t0 <= s.t <= t1]
@@ -118,7 +119,10 @@ class GraphRun:
                  legs_down: bool = False, arms: bool = False, seed: int = 0,
                  hw_params: dict | None = None, node_params: dict | None = None,
                  log_dir: Path | None = None, echo=None, compose: str = "all",
-                 planner: bool = False, record_states: bool = True):
+                 planner: bool = False, record_states: bool = True,
+                 start_order: list[str] | None = None, start_gap: float = 0.0):
+        """``start_order``: the process names in the order to start them (default: the
+        launcher's), ``start_gap`` wall s apart."""
         import rclpy
         from ballbot_common.executor import make_executor
 
@@ -143,7 +147,14 @@ class GraphRun:
         self.executor.add_node(self.node)
         self._thread = threading.Thread(target=self._spin, daemon=True)
         self._thread.start()
-        for name, argv in processes:
+        self.argvs = dict(processes)
+        if start_order is not None:
+            if sorted(start_order) != sorted(self.argvs):
+                raise ValueError(f"start_order must name {sorted(self.argvs)}, got {start_order}")
+            processes = [(name, self.argvs[name]) for name in start_order]
+        for i, (name, argv) in enumerate(processes):
+            if i and start_gap > 0:
+                time.sleep(start_gap)
             self.group.start(name, argv)
 
     # ---------------------------------------------------------------- observer
@@ -196,9 +207,10 @@ class GraphRun:
 
         def on_diag(m):
             for s in m.status:
+                level = int.from_bytes(s.level, "little") if isinstance(s.level, bytes) else int(s.level)
                 self.rec.diagnostics[s.name] = {kv.key: kv.value for kv in s.values} | {
-                    "_level": int.from_bytes(s.level, "little") if isinstance(s.level, bytes) else int(s.level),
-                    "_message": s.message}
+                    "_level": level, "_message": s.message}
+                self.rec.diagnostic_log.append((self.latest_t, s.name, level, s.message))
 
         if self.record_states:
             n.create_subscription(BallbotState, "ground_truth/state", on_truth, rel)
@@ -288,6 +300,22 @@ class GraphRun:
             pt.time_from_start = Duration(sec=d // 1_000_000_000, nanosec=d % 1_000_000_000)
             msg.points.append(pt)
         self.pub_arm.publish(msg)
+
+    def kill(self, name: str, sig: int = 9) -> None:
+        """Send ``sig`` (default SIGKILL) to process ``name`` and forget it (the group's
+        liveness check no longer counts it); ``restart(name)`` starts it again."""
+        import os
+        child = next(c for c in self.group.children if c.name == name)
+        self.group.children.remove(child)
+        os.kill(child.popen.pid, sig)
+        child.popen.wait(timeout=10.0)
+
+    def restart(self, name: str) -> None:
+        """Start process ``name`` again with its command line (rejoining the graph)."""
+        self.group.start(name, self.argvs[name])
+
+    def pid(self, name: str) -> int:
+        return next(c for c in self.group.children if c.name == name).popen.pid
 
     def station(self) -> tuple[float, float]:
         """The outer loop's station point (odom, m) from its latest diagnostics (after a

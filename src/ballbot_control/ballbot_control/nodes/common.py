@@ -71,6 +71,7 @@ class ControllerNode(BallbotNode):
         self.period = 1.0 / self.p["control_rate"]
         self.stats = LoopStats(self.period)
         self.warnings: dict[str, str] = {}
+        self._recent_faults: dict[str, str] = {}   # part faults since the last diagnostics
         self.part = None                       # set by the node: its faults are reported
         self._diag = self.create_publisher(DiagnosticArray, "diagnostics", 10)
         self.create_timer(self.p["diagnostics_period"], self._publish_diagnostics,
@@ -84,7 +85,11 @@ class ControllerNode(BallbotNode):
             self.get_logger().info(e)
 
     def _publish_diagnostics(self) -> None:
-        faults = {**self.stats.faults, **(self.part.faults if self.part is not None else {})}
+        # a fault that came and went between two messages is reported too (a stalled
+        # input of a few hundred ms must not go unseen)
+        faults = {**self._recent_faults, **self.stats.faults,
+                  **(self.part.faults if self.part is not None else {})}
+        self._recent_faults = {}
         status = DiagnosticStatus(name=self.get_fully_qualified_name().lstrip("/"),
                                   hardware_id="ballbot")
         if faults:
@@ -108,3 +113,5 @@ class ControllerNode(BallbotNode):
 
     def tick_done(self, k: int, started: float) -> None:
         self.stats.tick(k, time.perf_counter() - started)
+        if self.part is not None and self.part.faults:
+            self._recent_faults.update(self.part.faults)

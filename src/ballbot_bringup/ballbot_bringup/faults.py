@@ -1,0 +1,171 @@
+"""Fault injection on the running graph (one process per node, real time).
+
+Used by ``tests/test_faults.py`` and ``bench/faults.py``; each function drives a
+``GraphRun(compose="false", lockstep=False)`` and returns what it measured (simulated
+s, from hw_sim's clock and ground truth):
+
+* ``kill_and_restart(g, name)``: SIGKILL one node while balancing, watch what the robot
+  does, start the node again with its command line and bring the robot back to
+  balancing through the public interfaces (``hw_sim/reset`` when it fell, ``set_mode``);
+* ``stall(g, name)``: SIGSTOP one node for 1 s, then SIGCONT; what diagnostics reported
+  meanwhile (hw_sim's status and "hw_sim: commands", the controllers' faults);
+* ``start_order(order)``: start the processes in ``order`` and check the graph comes up.
+
+The balance loop is hw_sim -> state_estimator -> balance_controller -> hw_sim: without
+either controller no ball command arrives and hw_sim's watchdog (``safety.
+watchdog_timeout``, 50 ms) cuts the motors and deploys the legs. The others are not
+critical for staying up: without the outer loop the balance controller balances
+upright in place (its lean command is stale), without the yaw or leg controller hw_sim
+stops that actuator after ``safety.command_timeout``; the shape planner is only asked
+for plans. (In the default layout hw_sim and the controllers share one ``container``
+process: SIGKILL of it is the loss of the robot's computer with its hardware
+interface; no software of the stack outlives it to act, as on the real robot, where
+the motor drivers' own command timeout must stop the motors.)
+"""
+from __future__ import annotations
+
+import math
+import os
+import signal
+import time
+
+import numpy as np
+
+CRITICAL = ("state_estimator", "balance_controller")
+NON_CRITICAL = ("outer_loop", "yaw_controller", "leg_controller", "shape_planner")
+#: simulated s the observer's view of a status change may lag (clock at 100 Hz, DDS)
+OBSERVER_LAG = 0.03
+
+
+def _lean_deg(a) -> np.ndarray:
+    return np.degrees(np.arccos(np.clip(np.cos(a["roll"]) * np.cos(a["pitch"]), -1, 1)))
+
+
+def _wait(pred, timeout: float, poll: float = 0.01) -> bool:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if pred():
+            return True
+        time.sleep(poll)
+    return pred()
+
+
+def _rejoined(g, name: str, timeout: float = 60.0) -> bool:
+    node = "shape_planner" if name == "shape_planner" else name
+    return _wait(lambda: node in g.node.get_node_names(), timeout, poll=0.2)
+
+
+def _reset(g, legs_down: bool):
+    from ballbot_msgs.srv import ResetSimulation
+    cli = getattr(g, "_reset_cli", None) or g.node.create_client(ResetSimulation, "hw_sim/reset")
+    g._reset_cli = cli
+    return g._call(cli, ResetSimulation.Request(x=0.0, y=0.0, yaw=0.0, roll=0.0, pitch=0.0,
+                                                legs_down=legs_down))
+
+
+def back_to_balancing(g, timeout: float = 60.0) -> bool:
+    """Through the public interfaces: reset when fallen, wait for the latched watchdog
+    to recover to rest, request balance; True once balancing for 2 s without a fall."""
+    if g.latest_status == "fallen" or g.latest_mode in ("watchdog", "fallen"):
+        r = _reset(g, legs_down=True)
+        if not r.success:
+            return False
+    if not _wait(lambda: g.latest_mode == "rest" and g.latest_status == "ok", timeout, 0.05):
+        return False
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        ok, _ = g.set_mode("balance")
+        if ok:
+            break
+        time.sleep(0.5)
+    if not _wait(lambda: g.latest_mode == "balance", timeout, 0.05):
+        return False
+    t = g.now()
+    g.advance(t + 2.0)
+    return g.latest_status == "ok" and g.latest_mode == "balance"
+
+
+def kill_and_restart(g, name: str, watch: float = 2.0) -> dict:
+    """SIGKILL ``name`` while balancing; the reaction, the restart and the recovery."""
+    t_kill = g.now()
+    n_status = len(g.rec.status)
+    g.kill(name, signal.SIGKILL)
+    out = {"node": name, "critical": name in CRITICAL, "t_kill": t_kill}
+    if name in CRITICAL:
+        tripped = _wait(lambda: any(s == "watchdog" for _, s in g.rec.status[n_status:]), 20.0)
+        t_trip = next((t for t, s in g.rec.status[n_status:] if s == "watchdog"), math.nan)
+        out.update(watchdog=tripped, watchdog_after_s=t_trip - t_kill)
+        g.advance(g.now() + watch)
+        truth = g.rec.truth[-1]
+        out.update(legs_deploying_m=float(min(truth.legs)), hoofs_down=int(sum(truth.hoofs)),
+                   status_after=g.latest_status, mode_after=g.latest_mode)
+    else:
+        g.advance(t_kill + watch)
+        a = g.rec.arrays(t_kill, t_kill + watch)
+        out.update(status_after=g.latest_status, mode_after=g.latest_mode,
+                   peak_lean_deg=float(_lean_deg(a).max()) if len(a["t"]) else math.nan,
+                   stayed_up=g.latest_status == "ok")
+    w0 = time.monotonic()
+    g.restart(name)
+    out["rejoined"] = _rejoined(g, name)
+    out["rejoin_wall_s"] = time.monotonic() - w0
+    if name in CRITICAL or g.latest_mode != "balance":
+        out["balancing_again"] = back_to_balancing(g)
+    else:
+        g.advance(g.now() + 1.0)
+        out["balancing_again"] = g.latest_status == "ok"
+    return out
+
+
+def stall(g, name: str, seconds: float = 1.0) -> dict:
+    """SIGSTOP ``name`` for ``seconds`` wall s, then SIGCONT; what was reported."""
+    n_diag, n_status = len(g.rec.diagnostic_log), len(g.rec.status)
+    t0 = g.now()
+    pid = g.pid(name)
+    os.kill(pid, signal.SIGSTOP)
+    try:
+        time.sleep(seconds)
+    finally:
+        os.kill(pid, signal.SIGCONT)
+    time.sleep(2.5)                     # the next diagnostics of every node (1 s periods)
+    reports = [(t, n, lvl, msg) for t, n, lvl, msg in g.rec.diagnostic_log[n_diag:] if lvl >= 1]
+    status = [s for _, s in g.rec.status[n_status:]]
+    return {"node": name, "t_stop": t0, "reports": reports, "status": status,
+            "status_after": g.latest_status}
+
+
+def detected(result: dict) -> str | None:
+    """The report that names the stalled node's missing output, or None."""
+    name = result["node"]
+    expected = {"outer_loop": ("balance_controller", "body_angle_cmd"),
+                "yaw_controller": ("hw_sim: commands", "yaw_cmd silent"),
+                "leg_controller": ("hw_sim: commands", "leg_cmd silent"),
+                "state_estimator": ("hw_sim: safety", "watchdog"),
+                "balance_controller": ("hw_sim: safety", "watchdog")}[name]
+    for _, source, _, message in result["reports"]:
+        if source == expected[0] and expected[1] in message:
+            return f"{source}: {message}"
+    return None
+
+
+def start_order(order: list[str], gap: float = 0.3, log_dir=None) -> dict:
+    """Start the per-process graph in ``order`` (``gap`` s apart): does it come up and
+    balance?"""
+    from .graph_run import GraphRun
+    w0 = time.monotonic()
+    with GraphRun(rate=200.0, lockstep=False, legs_down=False, compose="false",
+                  record_states=False, start_order=order, start_gap=gap, log_dir=log_dir) as g:
+        try:
+            g.wait_started(timeout=90.0)
+        except TimeoutError as exc:
+            return {"order": order, "up": False, "error": str(exc)}
+        up_s = time.monotonic() - w0
+        g.advance(g.now() + 2.0)
+        return {"order": order, "up": True, "up_wall_s": up_s, "status": g.latest_status,
+                "mode": g.latest_mode}
+
+
+def process_names() -> list[str]:
+    """The processes of the per-process layout (hw_sim and the controllers)."""
+    from .graph_run import graph_run_processes
+    return [name for name, _ in graph_run_processes(lockstep=False, compose="false")]

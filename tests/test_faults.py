@@ -1,0 +1,67 @@
+"""Faults while balancing in real time, one process per node (ballbot_bringup.faults).
+
+* SIGKILL each node in turn: the balance loop's nodes (state estimator, balance
+  controller) trip hw_sim's watchdog within 50 ms of simulated time (motors off, legs
+  deploying); the others leave the robot balancing; every node, started again with its
+  command line, rejoins the running graph and the robot balances again through the
+  public interfaces (reset if it fell, set_mode) without a relaunch.
+* SIGSTOP for 1 s, then SIGCONT: each stall is reported on diagnostics naming what went
+  missing (the balance controller's stale lean command, hw_sim's silent yaw or leg
+  commands, hw_sim's watchdog).
+* The processes started in random orders (``BALLBOT_START_ORDERS``, default 3; the
+  bench runs 20: ``./ballbot bench faults``): the graph comes up balancing every time.
+"""
+from __future__ import annotations
+
+import os
+import random
+
+import pytest
+
+from ballbot_bringup import faults
+from ballbot_bringup.graph_run import GraphRun
+
+pytestmark = [pytest.mark.graph, pytest.mark.slow]
+
+
+def _run(tmp_path):
+    return GraphRun(rate=200.0, lockstep=False, legs_down=False, compose="false",
+                    planner=True, log_dir=tmp_path / "logs")
+
+
+def test_killing_each_node_and_restarting_it(tmp_path):
+    with _run(tmp_path) as g:
+        g.wait_started()
+        g.advance(g.now() + 2.0)
+        results = [faults.kill_and_restart(g, name)
+                   for name in faults.NON_CRITICAL + faults.CRITICAL]
+    for r in results:
+        assert r["rejoined"] and r["balancing_again"], r
+        if r["critical"]:
+            assert r["watchdog"], r
+            assert r["watchdog_after_s"] <= 0.05 + faults.OBSERVER_LAG, r
+            assert r["legs_deploying_m"] > 0.0, r          # the legs went down
+        else:
+            assert r["stayed_up"] and r["peak_lean_deg"] < 3.0, r
+
+
+def test_a_stalled_node_is_reported(tmp_path):
+    with _run(tmp_path) as g:
+        g.wait_started()
+        g.advance(g.now() + 2.0)
+        results = []
+        for name in ("outer_loop", "yaw_controller", "leg_controller"):
+            results.append(faults.stall(g, name))
+            assert g.latest_status == "ok", results[-1]     # still balancing
+        results.append(faults.stall(g, "state_estimator"))
+    for r in results:
+        assert faults.detected(r), r
+
+
+def test_any_start_order_comes_up(tmp_path):
+    names = faults.process_names()
+    rng = random.Random(19)
+    for i in range(int(os.environ.get("BALLBOT_START_ORDERS", "3"))):
+        order = rng.sample(names, len(names))
+        r = faults.start_order(order, log_dir=tmp_path / f"order{i}")
+        assert r["up"] and r["status"] == "ok" and r["mode"] == "balance", r
