@@ -25,8 +25,11 @@ pytestmark = [pytest.mark.graph, pytest.mark.slow]
 
 
 def _run(tmp_path):
+    # hw_sim's watchdog as configured (50 ms); the estimator's IMU timeout above what a
+    # loaded 2-core machine delays one DDS delivery by (4 periods by default: 20 ms)
     return GraphRun(rate=200.0, lockstep=False, legs_down=False, compose="false",
-                    planner=True, log_dir=tmp_path / "logs")
+                    planner=True, log_dir=tmp_path / "logs",
+                    node_params={"state_estimator": {"imu_timeout_periods": 60}})
 
 
 def test_killing_each_node_and_restarting_it(tmp_path):

@@ -119,3 +119,52 @@ def test_every_subcommand_has_help():
                              text=True, timeout=120)
         assert out.returncode == 0, (cmd, out.stderr)
         assert "usage" in out.stdout.lower(), cmd
+
+
+def _fake_venv(tmp_path, monkeypatch, shebang_root):
+    root = tmp_path / "clone"
+    venv = root / ".venv"
+    (venv / "bin").mkdir(parents=True)
+    (venv / "bin" / "python").symlink_to(sys.executable)
+    (venv / "bin" / "colcon").write_text(f"#!{shebang_root}/.venv/bin/python\nimport colcon\n")
+    monkeypatch.setattr(workspace, "ROOT", root)
+    monkeypatch.setattr(workspace, "VENV", venv)
+    monkeypatch.setattr(workspace, "STAMP", venv / ".ballbot-stamp.json")
+    return root, venv
+
+
+def test_a_moved_or_copied_clone_is_noticed(tmp_path, monkeypatch):
+    """A clone moved or copied with its .venv: the venv's scripts start the old path's
+    Python (a moved clone died with a traceback, .venv/bin/colcon not found)."""
+    root, venv = _fake_venv(tmp_path, monkeypatch, "/somewhere/else")
+    problem = workspace.venv_problem()
+    assert problem and "/somewhere/else/.venv/bin/python" in problem and "moved or copied" in problem
+    (venv / "bin" / "colcon").write_text(f"#!{venv}/bin/python\n")
+    assert workspace.venv_problem() is None
+    (venv / ".ballbot-stamp.json").write_text('{"root": "/old/clone", "packages": {}}')
+    assert "made for /old/clone" in workspace.venv_problem()
+
+
+def test_a_half_built_venv_is_noticed(tmp_path, monkeypatch):
+    root, venv = _fake_venv(tmp_path, monkeypatch, "/x")
+    (venv / "bin" / "python").unlink()
+    assert "half-built" in workspace.venv_problem()
+
+
+def test_a_broken_venv_is_rebuilt_or_the_fix_named(tmp_path, monkeypatch):
+    """ensure_setup rebuilds what cannot serve the clone; when that fails the error
+    names the command to run."""
+    root, venv = _fake_venv(tmp_path, monkeypatch, "/somewhere/else")
+    for name in ("BUILD", "INSTALL", "LOG"):
+        monkeypatch.setattr(workspace, name, root / name.lower())
+    (root / "install").mkdir()
+    calls = []
+
+    def failing_setup(force=False):
+        calls.append(force)
+        raise workspace.SetupError("pip failed")
+    monkeypatch.setattr(workspace, "setup", failing_setup)
+    with pytest.raises(workspace.SetupError) as err:
+        workspace.ensure_setup()
+    assert calls == [True] and not venv.exists() and not (root / "install").exists()
+    assert "rm -rf" in str(err.value) and "ballbot setup" in str(err.value)

@@ -166,6 +166,49 @@ def compiled_cache_stale() -> bool:
             or not all(Path(p).exists() for p in cache.get("libraries", [])))
 
 
+def venv_problem() -> str | None:
+    """Why the existing ``.venv`` (with ``build/`` and ``install/``) cannot serve this
+    clone, or None: a moved or copied clone (the venv's scripts start an interpreter
+    elsewhere, the build was made for another path) or a half-built venv."""
+    if not VENV.exists():
+        return None                               # first setup: nothing to repair
+    python = venv_python()
+    if not python.exists():
+        return f"{python} is missing (a half-built or damaged .venv)"
+    built_for = read_stamp().get("root")
+    if built_for and built_for != str(ROOT):
+        return (f".venv, build/ and install/ were made for {built_for}, "
+                f"this clone is {ROOT} (moved or copied)")
+    colcon = VENV / "bin" / "colcon"
+    if read_stamp().get("packages") and not colcon.exists():
+        return f"{colcon} is missing (a damaged .venv)"
+    if colcon.exists():
+        with open(colcon, "rb") as f:
+            first = f.readline().decode(errors="replace").strip()
+        interpreter = first[2:].strip().split()[0] if first.startswith("#!") else ""
+        if interpreter and interpreter != str(python):
+            return (f"{colcon} starts {interpreter}, not this clone's {python} "
+                    "(the clone was moved or copied)")
+    return None
+
+
+def rebuild_broken_venv(reason: str) -> None:
+    """Set the workspace up again from scratch (``.venv``, ``build/``, ``install/``,
+    ``log/``: their paths are absolute), naming the reason; SetupError says what to run
+    when that fails."""
+    log(f"the workspace cannot be used as it is: {reason}; rebuilding .venv, build/ and install/")
+    try:
+        for path in (VENV, BUILD, INSTALL, LOG):
+            if path.is_symlink() or path.is_file():
+                path.unlink()
+            elif path.exists():
+                shutil.rmtree(path)
+        setup(force=True)
+    except (OSError, SetupError) as exc:
+        raise SetupError(f"{reason}; rebuilding it failed ({exc}). Fix: "
+                         f"`rm -rf {VENV} {BUILD} {INSTALL} {LOG} && {ROOT / 'ballbot'} setup`") from exc
+
+
 def is_up_to_date() -> bool:
     req_stale, pkgs = stale_parts()
     return not req_stale and not pkgs and not compiled_cache_stale()
@@ -324,16 +367,22 @@ def setup(force: bool = False) -> float:
     """Install and build what is stale; returns the seconds it took."""
     t0 = time.monotonic()
     check_prerequisites()
+    if not force and venv_problem() is not None:
+        rebuild_broken_venv(venv_problem())
+        return time.monotonic() - t0
     req_stale, pkgs = (True, list(packages())) if force else stale_parts()
     cache_stale = force or compiled_cache_stale()
     if not req_stale and not pkgs and not cache_stale:
+        stamp = read_stamp()
+        if stamp.get("root") != str(ROOT):           # a venv from before roots were stamped
+            STAMP.write_text(json.dumps({**stamp, "root": str(ROOT)}, indent=1))
         log("up to date")
         return time.monotonic() - t0
     create_venv()
     stamp = read_stamp()
     if req_stale:
         install_requirements()
-        stamp = {"requirements": requirements_fingerprint(), "packages": {}}
+        stamp = {"requirements": requirements_fingerprint(), "packages": {}, "root": str(ROOT)}
         STAMP.write_text(json.dumps(stamp))
         pkgs = list(packages())
     if pkgs:
@@ -351,8 +400,12 @@ def setup(force: bool = False) -> float:
 
 
 def ensure_setup() -> None:
-    """Run the setup if anything is stale (first use, changed packages or requirements)."""
-    if not is_up_to_date():
+    """Run the setup if anything is stale (first use, changed packages or requirements);
+    rebuild a venv that cannot serve this clone (``venv_problem``)."""
+    problem = venv_problem()
+    if problem is not None:
+        rebuild_broken_venv(problem)
+    elif not is_up_to_date():
         setup()
 
 

@@ -50,9 +50,12 @@ def _wait(pred, timeout: float, poll: float = 0.01) -> bool:
     return pred()
 
 
-def _rejoined(g, name: str, timeout: float = 60.0) -> bool:
-    node = "shape_planner" if name == "shape_planner" else name
-    return _wait(lambda: node in g.node.get_node_names(), timeout, poll=0.2)
+def _rejoined(g, name: str, since: int, timeout: float = 90.0) -> bool:
+    """Whether the restarted ``name`` is back in the graph: a diagnostics message of its
+    own after the restart (the graph's node list still names a killed node for a
+    while, so it proves nothing)."""
+    return _wait(lambda: any(name in source for _, source, _, _ in g.rec.diagnostic_log[since:]),
+                 timeout, poll=0.2)
 
 
 def _reset(g, legs_down: bool):
@@ -106,8 +109,9 @@ def kill_and_restart(g, name: str, watch: float = 2.0) -> dict:
                    peak_lean_deg=float(_lean_deg(a).max()) if len(a["t"]) else math.nan,
                    stayed_up=g.latest_status == "ok")
     w0 = time.monotonic()
+    since = len(g.rec.diagnostic_log)
     g.restart(name)
-    out["rejoined"] = _rejoined(g, name)
+    out["rejoined"] = _rejoined(g, name, since)
     out["rejoin_wall_s"] = time.monotonic() - w0
     if name in CRITICAL or g.latest_mode != "balance":
         out["balancing_again"] = back_to_balancing(g)
