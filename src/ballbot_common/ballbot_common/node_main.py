@@ -87,7 +87,15 @@ def run(factories: Callable | Iterable[Callable], args=None,
     factories = list(factories)
     stopper = GracefulStop(name=getattr(factories[0], "__name__", "node") if factories else "")
     stopper.install()               # before rclpy.init: a signal during start-up counts
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    except Exception as exc:         # rcl refused the arguments (a params file not YAML ...)
+        if type(exc).__name__ != "RCLError":
+            raise
+        print(f"{stopper.name or 'node'}: cannot start: {str(exc).strip()}", file=sys.stderr,
+              flush=True)
+        stopper.uninstall()
+        sys.exit(1)
     nodes = []
     code = 0
     try:

@@ -35,6 +35,50 @@ def _descriptor(description: str, default: Any, validator: Validator | None, rea
     return d
 
 
+def params_files(argv: list[str] | None = None) -> list[str]:
+    """The ``--params-file`` paths of this process's ROS arguments."""
+    import sys
+    argv = sys.argv if argv is None else argv
+    return [argv[i + 1] for i, a in enumerate(argv[:-1]) if a == "--params-file"]
+
+
+def _sets(doc: Any, node_name: str, name: str) -> bool:
+    """Whether a --params-file document sets ``node_name``'s parameter ``name``."""
+    if not isinstance(doc, dict):
+        return False
+    for key in (node_name, f"/{node_name}", "/**", "**"):
+        params = (doc.get(key) or {}).get("ros__parameters") if isinstance(doc.get(key), dict) else None
+        if not isinstance(params, dict):
+            continue
+        here = params
+        for part in name.split("."):
+            if not isinstance(here, dict) or part not in here:
+                break
+            here = here[part]
+        else:
+            return True
+        if name in params:
+            return True
+    return False
+
+
+def _source(node_name: str, name: str, argv: list[str] | None = None) -> str:
+    """Where a parameter's value came from: the params files that set it, else the
+    command line or the package default (text appended to an error)."""
+    import yaml
+    files = []
+    for path in params_files(argv):
+        try:
+            with open(path) as f:
+                if _sets(yaml.safe_load(f), node_name, name):
+                    files.append(path)
+        except (OSError, yaml.YAMLError):
+            continue
+    if files:
+        return f" (set in {', '.join(files)})"
+    return " (from the command line or the package's default)"
+
+
 def declare_from_config(node, package: str, descriptions: dict[str, str],
                         validators: dict[str, Validator] | None = None,
                         filename: str | None = None,
@@ -60,8 +104,16 @@ def declare_from_config(node, package: str, descriptions: dict[str, str],
     for name, default in defaults.items():
         descriptor = _descriptor(descriptions[name], default, validators.get(name),
                                  read_only=name not in dynamic)
-        value = node.declare_parameter(name, default, descriptor).value
-        values[name] = check_value(name, value, default, validators.get(name))
+        try:
+            value = node.declare_parameter(name, default, descriptor).value
+            values[name] = check_value(name, value, default, validators.get(name))
+        except ParameterError as exc:
+            raise ParameterError(f"{exc}{_source(node.get_name(), name)}") from None
+        except Exception as exc:             # rclpy's type and range refusals
+            if type(exc).__name__ not in ("InvalidParameterTypeException",
+                                          "InvalidParameterValueException"):
+                raise
+            raise ParameterError(f"parameter '{name}': {exc}{_source(node.get_name(), name)}") from None
 
     def on_set(params) -> SetParametersResult:
         checked = []
