@@ -194,13 +194,24 @@ def measure(minutes: float, workdir: Path, seed: int = 19) -> dict:
             client.close()
         codes = launch.stop()
     published, recorded, by_node = counts_and_bag(launch, counts_dir, bag)
+    gaps = stamp_gaps(bag, "/ball_motor_cmd") if "/ball_motor_cmd" in recorded else []
     compared = {t: n for t, n in published.items() if t not in NOT_COMPARED}
     lost = {t: n - recorded.get(t, 0) for t, n in compared.items() if recorded.get(t, 0) < n}
     extra = {t: recorded.get(t, 0) - n for t, n in compared.items() if recorded.get(t, 0) > n}
     return {"minutes": minutes, "samples": samples, "codes": codes, "published": published,
             "recorded": recorded, "lost": lost, "extra": extra, "motions": motions,
             "pushes": pushes, "refused": refused, "status": status, "modes": modes,
-            "timing": timing}
+            "timing": timing, "ball_motor_cmd_gaps": gaps}
+
+
+def stamp_gaps(bag: Path, topic: str, period_ns: int = 5_000_000) -> list[tuple[float, int]]:
+    """Where a per-period stream has holes in the bag: (simulated s, missing periods)."""
+    from ballbot_bringup.bagio import BagReader
+    from ballbot_common.stamps import stamp_ns
+    with BagReader(bag) as reader:
+        stamps = sorted(stamp_ns(m.header.stamp) for _, _, m in reader.messages([topic]))
+    return [(a * 1e-9, (b - a) // period_ns - 1) for a, b in zip(stamps, stamps[1:])
+            if b - a > period_ns]
 
 
 def rss_growth(samples: list[dict], baseline_min: float) -> dict[str, float]:
@@ -249,6 +260,7 @@ def run(quick: bool = False, minutes: float | None = None) -> list[dict]:
     tag = f"soak_{minutes:g}min"
     (ROOT / "bench" / "results" / f"{tag}.samples.json").write_text(json.dumps(
         {"rss_samples": r["samples"], "summary": s, "lost": r["lost"], "extra": r["extra"],
+         "ball_motor_cmd_gaps": r["ball_motor_cmd_gaps"],
          "refused": r["refused"], "codes": r["codes"], "timing": r["timing"]}, indent=1) + "\n")
     growth = ", ".join(f"{k} {v:+.1f} %" for k, v in sorted(s["rss_growth_percent"].items()))
     return [

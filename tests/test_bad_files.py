@@ -66,8 +66,8 @@ MAPS = {
 }
 
 
-@pytest.mark.parametrize("node", ["map_server", "hw_sim"])
-@pytest.mark.parametrize("case", sorted(MAPS))
+@pytest.mark.parametrize("node,case", [("map_server", c) for c in sorted(MAPS)]
+                         + [("hw_sim", "negative_resolution")])    # the same loader
 def test_a_bad_map_file_names_the_file_and_the_field(tmp_path, node, case):
     text, field = MAPS[case]
     (tmp_path / "m.pgm").write_bytes(b"P5\n2 2\n255\n" + bytes([0, 255, 255, 0]))
@@ -77,5 +77,6 @@ def test_a_bad_map_file_names_the_file_and_the_field(tmp_path, node, case):
     out = _run("ballbot_hw_sim", node, "-p", f"map:={path}")
     message = out.stdout + out.stderr
     assert out.returncode != 0, message[-2000:]
-    assert str(path.name) in message and field in message, message[-2000:]
+    # the file at fault: the YAML, or the image it names (field is then the image's name)
+    assert field in message and (path.name in message or field.endswith(".pgm")), message[-2000:]
     assert "Traceback" not in message, message[-3000:]

@@ -8,8 +8,11 @@
 * SIGSTOP for 1 s, then SIGCONT: each stall is reported on diagnostics naming what went
   missing (the balance controller's stale lean command, hw_sim's silent yaw or leg
   commands, hw_sim's watchdog).
-* The processes started in random orders (``BALLBOT_START_ORDERS``, default 3; the
+* The processes started in random orders (``BALLBOT_START_ORDERS``, default 2; the
   bench runs 20: ``./ballbot bench faults``): the graph comes up balancing every time.
+
+To keep the suite's time, it kills and stalls one node of each kind (critical, not
+critical) unless ``BALLBOT_FAULTS_FULL=1``; ``./ballbot bench faults`` does every node.
 """
 from __future__ import annotations
 
@@ -22,6 +25,9 @@ from ballbot_bringup import faults
 from ballbot_bringup.graph_run import GraphRun
 
 pytestmark = [pytest.mark.graph, pytest.mark.slow]
+FULL = os.environ.get("BALLBOT_FAULTS_FULL") == "1"
+KILLED = faults.NON_CRITICAL + faults.CRITICAL if FULL else ("outer_loop", "balance_controller")
+STALLED = (("outer_loop", "yaw_controller", "leg_controller") if FULL else ("yaw_controller",))
 
 
 def _run(tmp_path):
@@ -36,8 +42,7 @@ def test_killing_each_node_and_restarting_it(tmp_path):
     with _run(tmp_path) as g:
         g.wait_started()
         g.advance(g.now() + 2.0)
-        results = [faults.kill_and_restart(g, name)
-                   for name in faults.NON_CRITICAL + faults.CRITICAL]
+        results = [faults.kill_and_restart(g, name) for name in KILLED]
     for r in results:
         assert r["rejoined"] and r["balancing_again"], r
         if r["critical"]:
@@ -53,7 +58,7 @@ def test_a_stalled_node_is_reported(tmp_path):
         g.wait_started()
         g.advance(g.now() + 2.0)
         results = []
-        for name in ("outer_loop", "yaw_controller", "leg_controller"):
+        for name in STALLED:
             results.append(faults.stall(g, name))
             assert g.latest_status == "ok", results[-1]     # still balancing
         results.append(faults.stall(g, "state_estimator"))
@@ -64,7 +69,7 @@ def test_a_stalled_node_is_reported(tmp_path):
 def test_any_start_order_comes_up(tmp_path):
     names = faults.process_names()
     rng = random.Random(19)
-    for i in range(int(os.environ.get("BALLBOT_START_ORDERS", "3"))):
+    for i in range(int(os.environ.get("BALLBOT_START_ORDERS", "2"))):
         order = rng.sample(names, len(names))
         r = faults.start_order(order, log_dir=tmp_path / f"order{i}")
         assert r["up"] and r["status"] == "ok" and r["mode"] == "balance", r

@@ -123,7 +123,7 @@ def _leaves(msg, prefix: str = ""):
             yield from _leaves(value[0], path + "[0].")
 
 
-def _variants(path: str, cat: str, rules: ic.Rules, has_header: bool) -> list[tuple[str, str]]:
+def _variants(path: str, cat: str, rules: ic.Rules) -> list[tuple[str, str]]:
     """(path to set, kind of bad value) for one field."""
     generic = ic._generic(path)
     out = []
@@ -170,9 +170,8 @@ def cases(entries: list[dict]) -> list[dict]:
         problem = ic.check(base, rules)
         if problem is not None:
             raise AssertionError(f"the valid {e['type']} for {e['name']} fails: {problem}")
-        has_header = hasattr(base, "header")
         for path, cat, _, _ in _leaves(base):
-            for target, kind in _variants(path, cat, rules, has_header):
+            for target, kind in _variants(path, cat, rules):
                 out.append({"kind": e["kind"], "name": e["name"], "type": e["type"],
                             "qos": e.get("qos", ""), "nodes": e["nodes"], "path": target,
                             "bad": kind})
@@ -235,11 +234,6 @@ def _oversized(msg, path: str, old, rules: ic.Rules):
     _, high = rules.sizes.get(ic._generic(path),
                               (0, ic.MAX_MESSAGES if messages else ic.MAX_ELEMENTS))
     return [old[0]] * (high + 1)
-
-
-def expected(case: dict) -> str:
-    """The text every rejection of this case names: the input and the field."""
-    return f"{case['name']}: rejected" if case["kind"] == "topic" else case["path"]
 
 
 # ------------------------------------------------------------------ the publisher process
