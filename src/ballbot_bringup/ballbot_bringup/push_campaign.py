@@ -131,28 +131,28 @@ def by_direction(results: list[dict]) -> list[dict]:
     return out
 
 
-def plot(curves: dict, path: Path) -> None:
+def plot(panels: list[dict], path: Path) -> None:
+    """Survival against impulse with Wilson 95 % bars: one panel per {name: curve}."""
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    fig, ax = plt.subplots(figsize=(7, 4))
-    for name, curve in curves.items():
-        c = [b for b in curve if b["cases"]]
-        x = [(b["impulse_low_Ns"] + b["impulse_high_Ns"]) / 2 for b in c]
-        p = [b["probability"] for b in c]
-        lo = [max(0.0, b["probability"] - b["ci95"][0]) for b in c]
-        hi = [max(0.0, b["ci95"][1] - b["probability"]) for b in c]
-        ax.errorbar(x, p, yerr=[lo, hi], marker="o", capsize=2, label=name)
-    ax.axvline(REFERENCE_IMPULSE, color="k", ls="--", lw=1,
-               label="310 N x 0.2 s survived on the graph")
-    ax.set_xlabel("impulse |F| x duration (N s)")
-    ax.set_ylabel("survival probability")
-    ax.set_ylim(-0.05, 1.05)
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    ax.set_title("Push campaign: closed loop, ballbot_3d at 200 Hz")
+    fig, axes = plt.subplots(1, len(panels), figsize=(6.5 * len(panels), 4), squeeze=False)
+    for ax, curves in zip(axes[0], panels):
+        for name, curve in curves.items():
+            c = [b for b in curve if b["cases"]]
+            x = [(b["impulse_low_Ns"] + b["impulse_high_Ns"]) / 2 for b in c]
+            p = [b["probability"] for b in c]
+            lo = [max(0.0, b["probability"] - b["ci95"][0]) for b in c]
+            hi = [max(0.0, b["ci95"][1] - b["probability"]) for b in c]
+            ax.errorbar(x, p, yerr=[lo, hi], marker="o", capsize=2, label=name)
+        ax.axvline(REFERENCE_IMPULSE, color="k", ls="--", lw=1,
+                   label="310 N x 0.2 s at the CoM survived on the graph")
+        ax.set_xlabel("impulse |F| x duration (N s)")
+        ax.set_ylabel("survival probability")
+        ax.set_ylim(-0.05, 1.05)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.suptitle("Push campaign: closed loop, ballbot_3d at 200 Hz")
     fig.tight_layout()
-    fig.savefig(path, dpi=120)
+    fig.savefig(path, dpi=110)
     plt.close(fig)
-
-
