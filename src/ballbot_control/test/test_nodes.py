@@ -142,7 +142,7 @@ def test_set_mode_refusals_and_accepts(ros):
     r = call("rest")
     assert not r.success and "too fast" in r.message
     r = call("dance")
-    assert not r.success and "unknown mode" in r.message
+    assert not r.success and "mode: 'dance' is not one of" in r.message   # the input check
     assert call("velocity").success
     ros.wait_for(lambda: modes[-1].data == "velocity", 10, "mode velocity")
     pub.publish(_state(10_000_000, mode="velocity", vx=0.01))
