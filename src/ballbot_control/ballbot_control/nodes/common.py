@@ -71,6 +71,7 @@ class ControllerNode(BallbotNode):
         self.period = 1.0 / self.p["control_rate"]
         self.stats = LoopStats(self.period)
         self.warnings: dict[str, str] = {}
+        self._recent_faults: dict[str, str] = {}   # part faults since the last diagnostics
         self.part = None                       # set by the node: its faults are reported
         self._diag = self.create_publisher(DiagnosticArray, "diagnostics", 10)
         self.create_timer(self.p["diagnostics_period"], self._publish_diagnostics,
@@ -84,15 +85,22 @@ class ControllerNode(BallbotNode):
             self.get_logger().info(e)
 
     def _publish_diagnostics(self) -> None:
-        faults = {**self.stats.faults, **(self.part.faults if self.part is not None else {})}
+        # a fault that came and went between two messages is reported too (a stalled
+        # input of a few hundred ms must not go unseen)
+        faults = {**self._recent_faults, **self.stats.faults,
+                  **(self.part.faults if self.part is not None else {})}
+        self._recent_faults = {}
         status = DiagnosticStatus(name=self.get_fully_qualified_name().lstrip("/"),
                                   hardware_id="ballbot")
         if faults:
             status.level = DiagnosticStatus.ERROR
             status.message = "; ".join(f"{k}: {v}" for k, v in sorted(faults.items()))
-        elif self.warnings:
+        elif self.warnings or self.input_rejections:
             status.level = DiagnosticStatus.WARN
-            status.message = "; ".join(f"{k}: {v}" for k, v in sorted(self.warnings.items()))
+            warnings = {**self.warnings}
+            if self.input_rejections:
+                warnings["inputs rejected"] = self.rejection_summary()
+            status.message = "; ".join(f"{k}: {v}" for k, v in sorted(warnings.items()))
         else:
             status.level, status.message = DiagnosticStatus.OK, "ok"
         for k, v in {**self.stats.summary(), **self.extra_diagnostics()}.items():
@@ -105,3 +113,5 @@ class ControllerNode(BallbotNode):
 
     def tick_done(self, k: int, started: float) -> None:
         self.stats.tick(k, time.perf_counter() - started)
+        if self.part is not None and self.part.faults:
+            self._recent_faults.update(self.part.faults)

@@ -107,6 +107,7 @@ DESCRIPTIONS = {
     "arms.limit_stiffness": "N m/rad, joint-limit stop stiffness",
     "arms.limit_damping": "N m s/rad, joint-limit stop damping",
     "safety.watchdog_timeout": "simulated s without a ball motor command before motors are cut and legs deployed",
+    "safety.command_timeout": "simulated s without a yaw, leg or arm command before that actuator is stopped (zero torque or speed), reported",
     "safety.fall_angle": "rad, body lean from vertical beyond which the robot has fallen (motors off, latched)",
     "disturbance.max_force": "N, largest accepted hw_sim/apply_disturbance force",
     "disturbance.max_duration": "s, longest accepted disturbance",
@@ -148,6 +149,7 @@ VALIDATORS = {
     "legs.stiffness": positive, "legs.damping": non_negative, "legs.switch_travel": non_negative,
     "legs.deploy_speed": positive, "arms.limit_stiffness": non_negative,
     "arms.limit_damping": non_negative, "safety.watchdog_timeout": positive,
+    "safety.command_timeout": positive,
     "safety.fall_angle": lambda v: True if 0 < v < math.pi / 2 else "must be in (0, pi/2)",
     "disturbance.max_force": positive, "disturbance.max_duration": positive,
     "disturbance.max_height": positive,
@@ -217,7 +219,8 @@ class HwSimNode(BallbotNode):
         self.pub_push = self.create_publisher(WrenchStamped, "hw_sim/disturbance", 10)
         self.pub_contacts = self.create_publisher(Contacts, "hw_sim/contacts", 10)
         self.pub_diag = self.create_publisher(DiagnosticArray, "diagnostics", 10)
-        self.create_subscription(BallMotorCommand, "ball_motor_cmd", self._on_ball, qos.CONTROL)
+        self.create_subscription(BallMotorCommand, "ball_motor_cmd", self._on_ball, qos.CONTROL,
+                                 on_rejected=self._on_ball_rejected)
         self.create_subscription(YawCommand, "yaw_cmd", self._on_yaw, qos.CONTROL)
         self.create_subscription(LegCommand, "leg_cmd", self._on_legs, qos.CONTROL)
         self.create_subscription(ArmCommand, "arm_cmd", self._on_arms, qos.CONTROL)
@@ -260,6 +263,17 @@ class HwSimNode(BallbotNode):
         """A refused command still answers its tick (lockstep goes on with the currents
         held; the watchdog counts only valid commands)."""
         self._count(self.sim.set_ball_currents(list(msg.currents)))
+        self._answered(msg)
+
+    def _on_ball_rejected(self, msg: BallMotorCommand, problem: str) -> None:
+        """A command the input check refused (BallbotNode): counted and reported as
+        refused; it answers its tick unless its stamp is what is wrong."""
+        self.counts["refused"] += 1
+        self.window["error"].append(f"ball_motor_cmd refused: {problem}")
+        if not problem.startswith("header."):
+            self._answered(msg)
+
+    def _answered(self, msg: BallMotorCommand) -> None:
         k = stamp_ns(msg.header.stamp)
         self.ball_cmd_ns = max(self.ball_cmd_ns, k)
         self.latency.answered(k)
@@ -484,10 +498,13 @@ class HwSimNode(BallbotNode):
         msg.header.stamp = stamp
         errors, warns = self.window["error"], self.window["warn"]
         cmd = DiagnosticStatus(name="hw_sim: commands", hardware_id="ballbot_sim")
-        cmd_errors = [e for e in errors if "refused" in e]
+        cmd_errors = [e for e in errors if "refused" in e or "silent" in e]
         cmd_warns = [w for w in warns if "saturated" in w]
+        rejected = self.rejection_summary()
         if cmd_errors:
             cmd.level, cmd.message = DiagnosticStatus.ERROR, cmd_errors[-1]
+        elif rejected:
+            cmd.level, cmd.message = DiagnosticStatus.WARN, f"inputs rejected: {rejected}"
         elif cmd_warns:
             cmd.level, cmd.message = DiagnosticStatus.WARN, cmd_warns[-1]
         else:
@@ -495,7 +512,9 @@ class HwSimNode(BallbotNode):
         cmd.values = [KeyValue(key="refused_total", value=str(self.counts["refused"])),
                       KeyValue(key="saturated_total", value=str(self.counts["saturated"])),
                       KeyValue(key="refused_since_last", value=str(len(cmd_errors))),
-                      KeyValue(key="saturated_since_last", value=str(len(cmd_warns)))]
+                      KeyValue(key="saturated_since_last", value=str(len(cmd_warns))),
+                      KeyValue(key="inputs_rejected_total",
+                               value=str(sum(n for n, _ in self.input_rejections.values())))]
         safety = DiagnosticStatus(name="hw_sim: safety", hardware_id="ballbot_sim")
         status = self.sim.status
         safety_msgs = [e for e in errors if "watchdog" in e or "fallen" in e]
