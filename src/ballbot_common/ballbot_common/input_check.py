@@ -243,7 +243,8 @@ TOPICS: dict[str, Rules] = {
 
 #: per service (relative name) the rules for its request
 SERVICES: dict[str, Rules] = {
-    "hw_sim/apply_disturbance": Rules(non_negative=("duration", "height")),
+    # a negative height is a kick at the ball (hw_sim checks it against the radius)
+    "hw_sim/apply_disturbance": Rules(non_negative=("duration",)),
     "hw_sim/reset": Rules(),
     "hw_sim/set_obstacles": Rules(non_negative=("obstacles[].radius", "obstacles[].size_x",
                                                 "obstacles[].size_y")),
@@ -251,6 +252,8 @@ SERVICES: dict[str, Rules] = {
     "shape_planner/plan": Rules(non_negative=("sample_period", "waypoint_times", "weights",
                                               "weight_switch_times", "phase_weights")),
     "localizer/global_localization": Rules(),
+    "learned_path/save": Rules(),             # shape_planner refuses a path it cannot write
+    "learned_path/load": Rules(),
 }
 
 
