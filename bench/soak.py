@@ -12,15 +12,11 @@ the launch is stopped as Ctrl-C stops it. Measured:
   sampled each minute; per process the growth from the sample at ``BASELINE_MIN`` min
   (5, or half the run when shorter) to the last, the largest over processes (target
   <= 5 %); every sample in the JSON;
-* ``reliable_lost_messages``: messages of reliable topics published by the nodes (their
-  own counts, ``BALLBOT_COUNTS_DIR``) and missing from the bag (target 0);
-* ``best_effort_lost_fraction``: the same for the best-effort sensor streams
-  (``imu/data``, ``joint_states``, ``hoof_contacts``, ``scan``). In real time these are
-  best effort by design (docs/interfaces.md): a sample the recorder's subscription did
-  not get while it was busy is gone for it as for any subscriber, and nothing waits for
-  it. So they are counted and reported, with a target of at most 1 % lost, instead of the
-  strict zero of the reliable streams (which lockstep gives for every stream:
-  ``./ballbot bench recording``);
+* ``lost_messages``: messages published by the nodes (their own counts,
+  ``BALLBOT_COUNTS_DIR``) and missing from the bag (target 0). While a recorder listens
+  every stream is reliable, the sensor streams too, and every reliable volatile writer
+  keeps 1000 messages of history (5 s at 200 Hz; ballbot_common.node), so nothing may be
+  lost;
 * ``falls`` and ``watchdogs``: hw_sim/status ever ``fallen`` or ``watchdog`` (target 0);
 * ``motions``, ``pushes``: done and accepted; ``missed_fraction``: control periods hw_sim
   integrated without their ball command or after their deadline (its own counters).
@@ -31,7 +27,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import random
 import tempfile
 import threading
@@ -44,7 +39,6 @@ CYCLE = 20.0                  # s between motions (a push half way)
 MOTION_M = 0.5                # m out, then back
 MOTION_S = 4.0                # s per motion
 PUSH_N = 40.0                 # N for 0.2 s
-BEST_EFFORT = ("/imu/data", "/joint_states", "/hoof_contacts", "/scan")
 NOT_COMPARED = ("/rosout", "/parameter_events")
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -231,28 +225,20 @@ def summary(r: dict) -> dict:
     """The soak's figures from ``measure``'s result."""
     baseline = min(5.0, r["minutes"] / 2.0)
     growth = rss_growth(r["samples"], baseline)
-    best = {t: n for t, n in r["published"].items() if t in BEST_EFFORT}
-    reliable_lost = sum(n for t, n in r["lost"].items() if t not in BEST_EFFORT)
-    best_lost = sum(n for t, n in r["lost"].items() if t in BEST_EFFORT)
     t = r["timing"]
     periods = float(t.get("ball_cmd_periods", "nan"))
     missed = (float(t.get("ball_cmd_late", "nan")) + float(t.get("deadline_misses", "nan"))) / periods \
         if periods else math.nan
     return {"baseline_min": baseline, "rss_growth_percent": growth,
             "max_rss_growth_percent": max(growth.values()) if growth else math.nan,
-            "reliable_lost": reliable_lost,
-            "reliable_lost_by_topic": {k: v for k, v in r["lost"].items() if k not in BEST_EFFORT},
-            "best_effort_lost_fraction": best_lost / sum(best.values()) if best else math.nan,
-            "best_effort_lost_by_topic": {k: v for k, v in r["lost"].items() if k in BEST_EFFORT},
+            "lost": sum(r["lost"].values()), "lost_by_topic": dict(r["lost"]),
             "falls": r["status"].count("fallen"), "watchdogs": r["status"].count("watchdog")
             + r["modes"].count("watchdog"), "missed_fraction": missed}
 
 
 def run(quick: bool = False, minutes: float | None = None) -> list[dict]:
-    if "ROS_DOMAIN_ID" not in os.environ:
-        from ballbot_bringup.testing import reserve_domain_id
-        os.environ["ROS_DOMAIN_ID"] = str(reserve_domain_id(101, 200))
-        os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    from ballbot_bringup.ros_domain import isolate
+    isolate()
     minutes = minutes if minutes is not None else (2.0 if quick else 30.0)
     with tempfile.TemporaryDirectory(prefix="ballbot-soak-") as tmp:
         r = measure(minutes, Path(tmp))
@@ -267,12 +253,9 @@ def run(quick: bool = False, minutes: float | None = None) -> list[dict]:
         {"metric": f"{tag}.max_rss_growth_percent", "value": s["max_rss_growth_percent"],
          "unit": "%", "target": 5.0, "better": "lower",
          "note": f"from minute {s['baseline_min']:g} to the end: {growth}"},
-        {"metric": f"{tag}.reliable_lost_messages", "value": float(s["reliable_lost"]),
+        {"metric": f"{tag}.lost_messages", "value": float(s["lost"]),
          "unit": "msgs", "target": 0.0, "better": "lower",
-         "note": f"published by the nodes, missing from the bag: {s['reliable_lost_by_topic']}"},
-        {"metric": f"{tag}.best_effort_lost_fraction", "value": s["best_effort_lost_fraction"],
-         "unit": "1", "target": 0.01, "better": "lower",
-         "note": f"best-effort sensor streams in real time: {s['best_effort_lost_by_topic']}"},
+         "note": f"published by the nodes, missing from the bag: {s['lost_by_topic']}"},
         {"metric": f"{tag}.falls", "value": float(s["falls"]), "unit": "1", "target": 0.0,
          "better": "lower", "note": "hw_sim/status fallen"},
         {"metric": f"{tag}.watchdogs", "value": float(s["watchdogs"]), "unit": "1", "target": 0.0,

@@ -44,7 +44,7 @@ def test_killing_each_node_and_restarting_it(tmp_path):
         g.advance(g.now() + 2.0)
         results = [faults.kill_and_restart(g, name) for name in KILLED]
     for r in results:
-        assert r["rejoined"] and r["balancing_again"], r
+        assert r["rejoined"] and r["balancing_again"], f"{r}"
         if r["critical"]:
             assert r["watchdog"], r
             assert r["watchdog_after_s"] <= 0.05 + faults.OBSERVER_LAG, r

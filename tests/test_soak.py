@@ -1,10 +1,8 @@
 """The 2-minute soak (bench/soak.py's ``measure``; the 30-minute one is
 ``./ballbot bench soak --minutes 30``): the full real-time graph with the recorder,
 shape-planned motions and pushes keeps balancing, never trips the watchdog, grows no
-process's memory by more than 5 % after the first minute, and loses no message of a
-reliable stream except to a recorder that fell behind the writers' history (reported;
-see docs/architecture.md, Reliability), and at most 1 % of the best-effort sensor
-streams.
+process's memory by more than 5 % after the first minute, and the bag holds every
+message the nodes published (every stream is reliable while recording).
 """
 import importlib.util
 import os
@@ -38,7 +36,5 @@ def test_soak(tmp_path):
     assert s["falls"] == 0 and s["watchdogs"] == 0, (r["status"], r["modes"])
     assert r["motions"] >= 2 * MINUTES and r["pushes"] >= 2 * MINUTES, r["refused"]
     assert s["max_rss_growth_percent"] <= 5.0, s["rss_growth_percent"]
-    assert s["best_effort_lost_fraction"] <= 0.01, s["best_effort_lost_by_topic"]
-    published = sum(n for t, n in r["published"].items() if t not in soak.BEST_EFFORT)
-    assert s["reliable_lost"] <= 1e-3 * published, s["reliable_lost_by_topic"]
+    assert s["lost"] == 0, s["lost_by_topic"]
     assert not r["extra"], r["extra"]

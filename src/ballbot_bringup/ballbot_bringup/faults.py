@@ -66,26 +66,29 @@ def _reset(g, legs_down: bool):
                                                 legs_down=legs_down))
 
 
-def back_to_balancing(g, timeout: float = 60.0) -> bool:
+def back_to_balancing(g, timeout: float = 60.0) -> str:
     """Through the public interfaces: reset when fallen, wait for the latched watchdog
-    to recover to rest, request balance; True once balancing for 2 s without a fall."""
+    to recover to rest, request balance. "" once balancing for 2 s without a fall, else
+    the step that failed."""
     if g.latest_status == "fallen" or g.latest_mode in ("watchdog", "fallen"):
         r = _reset(g, legs_down=True)
         if not r.success:
-            return False
+            return f"reset refused: {r.message}"
     if not _wait(lambda: g.latest_mode == "rest" and g.latest_status == "ok", timeout, 0.05):
-        return False
+        return f"not at rest: mode {g.latest_mode}, status {g.latest_status}"
     deadline = time.monotonic() + timeout
+    answer = ""
     while time.monotonic() < deadline:
-        ok, _ = g.set_mode("balance")
+        ok, answer = g.set_mode("balance")
         if ok:
             break
         time.sleep(0.5)
     if not _wait(lambda: g.latest_mode == "balance", timeout, 0.05):
-        return False
-    t = g.now()
-    g.advance(t + 2.0)
-    return g.latest_status == "ok" and g.latest_mode == "balance"
+        return f"balance not reached: mode {g.latest_mode} ({answer})"
+    g.advance(g.now() + 2.0)
+    if g.latest_status != "ok" or g.latest_mode != "balance":
+        return f"balance lost: mode {g.latest_mode}, status {g.latest_status}"
+    return ""
 
 
 def kill_and_restart(g, name: str, watch: float = 2.0) -> dict:
@@ -114,7 +117,8 @@ def kill_and_restart(g, name: str, watch: float = 2.0) -> dict:
     out["rejoined"] = _rejoined(g, name, since)
     out["rejoin_wall_s"] = time.monotonic() - w0
     if name in CRITICAL or g.latest_mode != "balance":
-        out["balancing_again"] = back_to_balancing(g)
+        out["recovery_failure"] = back_to_balancing(g)
+        out["balancing_again"] = not out["recovery_failure"]
     else:
         g.advance(g.now() + 1.0)
         out["balancing_again"] = g.latest_status == "ok"

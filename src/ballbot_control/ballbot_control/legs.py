@@ -329,7 +329,10 @@ class LegController:
             self._enter("FALLEN", inp.t, "hw_sim reports fallen")
         elif self.phase == "FALLEN" and inp.status == "ok":
             self.reinitialize(inp, "hw_sim status ok again")
-        elif inp.status == "watchdog" and self.phase not in ("WATCHDOG", "FALLEN"):
+        elif inp.status == "watchdog" and self.phase not in ("WATCHDOG", "FALLEN") \
+                and not (self.phase == "REST" and all(inp.hoof_contact)):
+            # resting on every leg the motors are off already: stay at rest, and
+            # request() refuses to stand up while the watchdog lasts
             self._enter("WATCHDOG", inp.t, f"watchdog tripped in mode {self.mode!r}: motors "
                                            "off, legs down; latched")
         self._check_teleop_timeout(inp.t)

@@ -584,15 +584,19 @@ class LegPart(_Part):
     def mode(self) -> str:
         return self.core.mode
 
-    @staticmethod
-    def inputs(state: EstimatedState, hw_status: str) -> LegInputs:
-        """The leg controller's view: tilt in the heading frame, the worst status."""
+    def inputs(self, state: EstimatedState, hw_status: str) -> LegInputs:
+        """The leg controller's view: tilt in the heading frame, the worst status.
+
+        The state's mode is this controller's own mode reported back by the estimator,
+        overridden by a safe mode (hw_sim's, or the estimator's IMU watchdog). A safe
+        mode equal to our own is that echo, not news: counting it would latch
+        ``fallen`` / ``watchdog`` forever after hw_sim is ``ok`` again."""
         c, s = math.cos(state.yaw), math.sin(state.yaw)
         tilt = (c * state.roll + s * state.pitch, -s * state.roll + c * state.pitch)
         rate = (c * state.roll_rate + s * state.pitch_rate,
                 -s * state.roll_rate + c * state.pitch_rate)
-        status = hw_status if hw_status in SAFE_MODES else (
-            state.mode if state.mode in SAFE_MODES else "ok")
+        from_state = state.mode in SAFE_MODES and state.mode != self.core.mode
+        status = hw_status if hw_status in SAFE_MODES else (state.mode if from_state else "ok")
         return LegInputs(state.stamp_ns * 1e-9, tilt, rate, tuple(state.leg_position),
                          tuple(bool(h) for h in state.hoof_contact),
                          math.hypot(state.vx, state.vy), status)

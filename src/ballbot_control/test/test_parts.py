@@ -148,3 +148,33 @@ def test_outer_loop_lag_auto_takes_the_lag_only_where_the_cascade_stays_stable(m
     assert BalancePart.load({"model": model, "outer_loop_lag": "off"}).lag_ns == 0
     with pytest.raises(ValueError, match="on, off or auto"):
         BalancePart.load({"outer_loop_lag": "sometimes"})
+
+
+def _on_legs(k, status="ok", reset_ns=0):
+    s = _sensors(k, status=status, reset_ns=reset_ns)
+    return Sensors(s.stamp_ns, s.orientation, s.angular_velocity, s.joints, (True, True, True),
+                   s.reset_ns, s.hw_status)
+
+
+def test_a_fall_or_a_watchdog_clears_once_hw_sim_is_ok_again():
+    """The estimator reports the leg controller's mode back to it: a latched ``fallen``
+    or ``watchdog`` in that echo must not keep the legs in it after hw_sim's reset."""
+    stack = ControlStack.load()
+    stack.request_mode("balance")
+    for k in range(3):
+        stack.step(_sensors(k, status="fallen"))
+    assert stack.mode == "fallen"
+    stack.step(_on_legs(3, reset_ns=3 * PERIOD))
+    stack.step(_on_legs(4, reset_ns=3 * PERIOD))
+    assert stack.mode == "rest"
+    ok, message = stack.request_mode("balance")
+    assert ok, message
+    # a watchdog latches, then recovers to rest on the legs with hw_sim ok (hysteresis)
+    stack.step(_on_legs(5, status="watchdog", reset_ns=3 * PERIOD))
+    assert stack.mode == "watchdog"
+    recovery = stack.legs.core.p.watchdog_recovery_time
+    k = 6
+    while k * PERIOD * 1e-9 < 5 * PERIOD * 1e-9 + recovery + 0.05:
+        stack.step(_on_legs(k, reset_ns=3 * PERIOD))
+        k += 1
+    assert stack.mode == "rest"

@@ -174,10 +174,16 @@ def test_localizer_tracks_publishes_and_relocalizes_on_request(ros, lab):
     assert d < 0.03 and a < math.radians(2.0)
     cov = np.asarray(last.pose.covariance).reshape(6, 6)
     assert 0 < cov[0, 0] < 0.01 and 0 < cov[5, 5] < 0.01
-    # map -> odom, dated ahead of the scan, chains with the odometry to the estimate
+    # map -> odom, dated ahead of the scan, chains with the odometry to the estimate; it
+    # travels on another topic than the pose, so it may arrive after it
+    ahead = stamp_ns(last.header.stamp) + int(0.1 * S)
+    ros.wait_for(lambda: any(stamp_ns(t.header.stamp) == ahead for t in tf.transforms()
+                             if t.child_frame_id == "odom"), 10.0, "map -> odom of the last scan")
+    ros.wait_for(lambda: particles.msgs and particles.msgs[-1].header.stamp == last.header.stamp,
+                 10.0, "the particles of the last scan")
     m2o = [t for t in tf.transforms() if t.child_frame_id == "odom"]
     assert m2o[-1].header.frame_id == "map"
-    assert stamp_ns(m2o[-1].header.stamp) == stamp_ns(last.header.stamp) + int(0.1 * S)
+    assert stamp_ns(m2o[-1].header.stamp) == ahead
     assert to_transform(m2o[-1].transform).close_to(robot.odom_in_map, 0.03, math.radians(2.0))
     assert len(particles.msgs[-1].poses) >= 500
     assert node.stats["scans_dropped"] == 0 and node.stats["laser_tf_fallbacks"] == 0
