@@ -16,7 +16,10 @@ source map, so a check on the coarse grid never misses an obstacle of the fine o
 grid): each scan adds ``hit_weight`` to the score of the cell where a beam ends and takes
 ``miss_weight`` from every cell a beam crosses before it; a cell becomes occupied when its
 score reaches ``occupied_level`` and free again only when it falls to ``free_level``, so a
-noisy return does not flicker. Cells of the static map never change. ``integrate``
+noisy return does not flicker. Cells of the static map never change, and a return within
+``static_margin`` (m, centre to centre) of a static cell is the static map seen with
+range noise and localization error (a wall's surface lies on a cell boundary, so half
+its returns fall in the free cell in front of it): it scores nothing. ``integrate``
 returns the cells that changed state, which the library turns into policies by look-up.
 """
 from __future__ import annotations
@@ -244,11 +247,16 @@ class ScanOccupancy:
     """Dynamic obstacles from laser scans on ``grid`` (module doc); ``grid.occupied`` is
     the static map, which scans never change."""
 
-    def __init__(self, grid: GridMap, hysteresis: LaserHysteresis):
+    def __init__(self, grid: GridMap, hysteresis: LaserHysteresis, static_margin: float = 0.0):
+        if not (math.isfinite(static_margin) and static_margin >= 0.0):
+            raise ValueError(f"laser grid: static_margin must be finite and >= 0, got {static_margin!r}")
         self.grid = grid
         self.rule = hysteresis
         self.score = np.zeros(grid.shape, dtype=np.int16)
         self.dynamic = np.zeros(grid.shape, dtype=bool)
+        #: cells whose returns belong to the static map (module doc)
+        self.near_static = grid.occupied | (grid.clearance() <= static_margin + 1e-9) \
+            if static_margin > 0 else grid.occupied.copy()
 
     @property
     def occupied(self) -> np.ndarray:
@@ -314,7 +322,8 @@ class ScanOccupancy:
     def _apply(self, hits: np.ndarray, misses: np.ndarray) -> CellChange:
         rule, flat = self.rule, self.score.reshape(-1)
         static = self.grid.occupied.reshape(-1)
-        hits, misses = hits[~static[hits]], misses[~static[misses]]
+        hits = hits[~self.near_static.reshape(-1)[hits]]
+        misses = misses[~static[misses]]
         flat[hits] = np.minimum(flat[hits] + rule.hit_weight, rule.max_level)
         flat[misses] = np.maximum(flat[misses] - rule.miss_weight, 0)
         dyn = self.dynamic.reshape(-1)

@@ -52,12 +52,13 @@ class PolicyPlanner:
     """Library, graph, trees and laser grid for one palette on one map (module doc)."""
 
     def __init__(self, palette, grid, library_config: LibraryConfig, hysteresis: LaserHysteresis,
-                 cost: str = "time", spacing: float | None = None, repair: str = "thesis"):
+                 cost: str = "time", spacing: float | None = None, repair: str = "thesis",
+                 static_margin: float = 0.0):
         t0 = time.perf_counter()
         self.library: PolicyLibrary = instantiate(palette, grid, library_config, spacing)
         self.graph: PolicyGraph = build_graph(self.library)
         self.build_seconds = time.perf_counter() - t0
-        self.laser = ScanOccupancy(self.library.grid, hysteresis)
+        self.laser = ScanOccupancy(self.library.grid, hysteresis, static_margin)
         self.cost = cost
         if repair not in Replanner.METHODS:
             raise ValueError(f"repair must be one of {Replanner.METHODS}, got {repair!r}")
@@ -69,12 +70,13 @@ class PolicyPlanner:
     @staticmethod
     def configuration(**library_overrides) -> dict:
         """Constructor keywords from navigator.yaml and the robot: ``library_config``,
-        ``hysteresis``, ``cost`` and ``repair``."""
+        ``hysteresis``, ``static_margin``, ``cost`` and ``repair``."""
         p = planner_config()
         rule = LaserHysteresis(**{k: int(p[f"laser_grid.{k}"]) for k in (
             "hit_weight", "miss_weight", "occupied_level", "free_level", "max_level")})
         return {"library_config": LibraryConfig.from_config(p, **library_overrides),
-                "hysteresis": rule, "cost": str(p["tree.cost"]), "repair": str(p["tree.repair"])}
+                "hysteresis": rule, "static_margin": float(p["laser_grid.static_margin"]),
+                "cost": str(p["tree.cost"]), "repair": str(p["tree.repair"])}
 
     @classmethod
     def from_config(cls, palette, grid, **library_overrides) -> "PolicyPlanner":
@@ -120,8 +122,14 @@ class PolicyPlanner:
         """Point-to-point goal (x, y) at rest, or a moving trim state (x, y, vx, vy):
         its goal node (a valid trim node, nearest), the base tree on the static map and
         the tree for the current obstacles. GoalError says why a goal is refused."""
-        node = goal_node(self.library, goal, valid=self.valid)
-        base = build_tree(self.graph, node, cost=self.cost)
+        return self.set_goal_node(goal_node(self.library, goal, valid=self.valid))
+
+    def set_goal_node(self, node: int) -> PolicyTree:
+        """The trees for goal node ``node`` (chosen by the caller, e.g. the navigator's
+        nearest valid rest node): the base tree and the tree for the current obstacles."""
+        if not self.valid[node]:
+            raise GoalError("goal_invalid", f"goal node {node} is invalid (an obstacle covers it)")
+        base = build_tree(self.graph, int(node), cost=self.cost)
         replanner = Replanner(self.graph, base, self.repair)
         replanner.update(self.valid)
         self.replanners = [replanner]

@@ -1,0 +1,167 @@
+"""Connecting motions of the navigator: shape-planned rest-to-rest moves. ROS-free.
+
+Beyond the thesis (whose robot waits in the backup controller when no policy's start
+set holds its state), the navigator plans two kinds of short motions with the shape
+planner (4.2) and runs them like policies:
+
+* into a start set: a robot at rest at a state no valid start set covers moves to the
+  centre of the nearest start set (at rest) of a policy that reaches the goal;
+* onto the goal: a goal that is not the centre of a rest policy's goal set is reached
+  exactly, by a move from that policy's end (its lattice point) to the goal.
+
+A connecting motion is a nonic (degree-9) rest-to-rest ball motion with the body shape
+the planner plans for it (the thesis's map q_s = K a: the nonic's acceleration and its
+first two derivatives vanish at both ends, so shape, rate and acceleration are exactly
+zero there and the motion joins a rest trim gracefully). Its duration is the shortest
+that keeps the peak speed and acceleration within ``max_speed`` and ``max_accel`` (and
+at least ``min_duration``).
+
+Like a policy it has a domain: a tube of ``tube_position`` (m) about its reference
+position and ``tube_velocity`` (m/s) about its velocity, which the supervisor checks
+while it runs; and like a policy it is collision-checked: every point of the map within
+the footprint radius plus ``tube_position`` of its path must be free
+(:func:`path_clearance`, exact distances to the occupied cells' squares).
+
+Units: m, s, map frame (REP-103).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .trajectories import Nonic
+
+__all__ = ["ConnectConfig", "ConnectingMotion", "ConnectionPlanner", "path_clearance",
+           "nonic_peaks"]
+
+
+@dataclass(frozen=True)
+class ConnectConfig:
+    """``connect.*`` of navigator.yaml (module doc)."""
+    max_speed: float            # m/s
+    max_accel: float            # m/s^2
+    min_duration: float         # s
+    tube_position: float        # m
+    tube_velocity: float        # m/s
+    max_distance: float         # m, farthest start set a connecting motion goes to
+    candidates: int             # start sets tried per request, nearest (cheapest) first
+    sample_period: float        # s
+
+    def __post_init__(self):
+        for name in ("max_speed", "max_accel", "min_duration", "tube_position",
+                     "tube_velocity", "max_distance", "sample_period"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise ValueError(f"connect.{name} must be finite and > 0, got {v!r}")
+        if int(self.candidates) < 1:
+            raise ValueError(f"connect.candidates must be >= 1, got {self.candidates!r}")
+
+    @classmethod
+    def from_params(cls, p: dict) -> "ConnectConfig":
+        return cls(**{f: (int if f == "candidates" else float)(p[f"connect.{f}"])
+                      for f in cls.__dataclass_fields__})
+
+
+def nonic_peaks() -> tuple[float, float]:
+    """(peak speed, peak acceleration) of the unit rest-to-rest nonic (1 m in 1 s): the
+    motion of length L in T seconds peaks at L/T and L/T^2 times these."""
+    t = np.linspace(0.0, 1.0, 20001)
+    unit = Nonic(1.0, (0.0,), (1.0,))
+    return float(np.abs(unit.evaluate(t, 1)).max()), float(np.abs(unit.evaluate(t, 2)).max())
+
+
+_PEAKS = nonic_peaks()
+
+
+@dataclass
+class ConnectingMotion:
+    """A planned rest-to-rest motion in the map frame, arrays over N samples."""
+    kind: str                   # "connect_start" | "connect_goal"
+    t: np.ndarray               # (N,) s from its start
+    position: np.ndarray        # (N, 2) m
+    velocity: np.ndarray        # (N, 2) m/s
+    acceleration: np.ndarray    # (N, 2) m/s^2
+    body_angles: np.ndarray     # (N, 2) rad [roll, pitch]
+    body_rates: np.ndarray      # (N, 2) rad/s
+    body_accels: np.ndarray     # (N, 2) rad/s^2
+    planner_sse: float          # m^2, the shape planner's fit of the ball motion
+
+    @property
+    def duration(self) -> float:
+        return float(self.t[-1])
+
+    @property
+    def start(self) -> np.ndarray:
+        return self.position[0]
+
+    @property
+    def end(self) -> np.ndarray:
+        return self.position[-1]
+
+
+class ConnectionPlanner:
+    """Plans connecting motions with a ``ShapePlanner`` of the 3D model (body shape)."""
+
+    def __init__(self, shape_planner, config: ConnectConfig):
+        if tuple(shape_planner.shape_names) != ("phi_x", "phi_y"):
+            raise ValueError(f"connecting motions need the body-only 3D model's planner "
+                             f"(shape phi_x, phi_y), got {shape_planner.shape_names}")
+        self.shape_planner = shape_planner
+        self.config = config
+
+    def duration(self, distance: float) -> float:
+        """Shortest duration (s) of a rest-to-rest nonic over ``distance`` (m) within
+        the speed and acceleration limits, at least ``min_duration``, a whole number of
+        sample periods."""
+        c = self.config
+        v_peak, a_peak = _PEAKS
+        T = max(c.min_duration, v_peak * distance / c.max_speed,
+                math.sqrt(a_peak * distance / c.max_accel))
+        return math.ceil(T / c.sample_period - 1e-9) * c.sample_period
+
+    def plan(self, kind: str, start, end) -> ConnectingMotion:
+        """The motion at rest from ``start`` to rest at ``end`` (x, y, map frame)."""
+        a, b = np.asarray(start, float), np.asarray(end, float)
+        if a.shape != (2,) or b.shape != (2,) or not np.all(np.isfinite([*a, *b])):
+            raise ValueError(f"connecting motion: start and end must be finite (x, y), got {start}, {end}")
+        T = self.duration(float(np.linalg.norm(b - a)))
+        desired = Nonic(T, np.zeros(2), b - a)
+        plan = self.shape_planner.plan(desired, shape_map="thesis")
+        t = np.asarray(plan.t, dtype=float)
+        pos, vel, acc = (desired.evaluate(t, k) for k in range(3))
+        pos[0], pos[-1] = 0.0, b - a             # exact rest ends (rounding is 1e-16)
+        vel[[0, -1]] = 0.0
+        acc[[0, -1]] = 0.0
+        return ConnectingMotion(kind, t, pos + a, vel, acc, np.asarray(plan.qs, float),
+                                np.asarray(plan.qsd, float), np.asarray(plan.qsdd, float),
+                                float(plan.sse))
+
+
+def path_clearance(occupied: np.ndarray, resolution: float, origin, points,
+                   within: float) -> float:
+    """Smallest distance (m) from ``points`` (M, 2, map frame) to an occupied cell's
+    square of the grid (``occupied[row, col]``, row 0 at ``origin[1]``; cells off the
+    grid count as occupied), or inf when none lies within ``within`` of any point."""
+    pts = np.asarray(points, dtype=float).reshape(-1, 2)
+    ox, oy = (float(v) for v in origin)
+    res = float(resolution)
+    rows, cols = occupied.shape
+    pad = int(math.ceil(within / res)) + 1
+    c0 = int(math.floor((pts[:, 0].min() - ox) / res)) - pad
+    c1 = int(math.floor((pts[:, 0].max() - ox) / res)) + pad
+    r0 = int(math.floor((pts[:, 1].min() - oy) / res)) - pad
+    r1 = int(math.floor((pts[:, 1].max() - oy) / res)) + pad
+    R, C = np.meshgrid(np.arange(r0, r1 + 1), np.arange(c0, c1 + 1), indexing="ij")
+    off = (R < 0) | (R >= rows) | (C < 0) | (C >= cols)
+    occ = off.copy()
+    occ[~off] = occupied[R[~off], C[~off]]
+    if not occ.any():
+        return math.inf
+    lo_x = ox + C[occ] * res
+    lo_y = oy + R[occ] * res
+    dx = np.maximum(np.maximum(lo_x[None, :] - pts[:, :1], pts[:, :1] - lo_x[None, :] - res), 0.0)
+    dy = np.maximum(np.maximum(lo_y[None, :] - pts[:, 1:], pts[:, 1:] - lo_y[None, :] - res), 0.0)
+    d = float(np.hypot(dx, dy).min())
+    return d if d <= within else math.inf
