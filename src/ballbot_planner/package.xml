@@ -16,6 +16,10 @@
   <depend>visualization_msgs</depend>
   <depend>diagnostic_msgs</depend>
   <depend>std_msgs</depend>
+  <depend>sensor_msgs</depend>
+  <depend>tf2_msgs</depend>
+  <!-- the navigator reads /tf with ballbot_localization's transform buffer -->
+  <exec_depend>ballbot_localization</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
 

@@ -8,6 +8,7 @@ PACKAGE = "ballbot_planner"
 #: Executables (node name = executable name), added as each node is implemented.
 NODES = {
     "shape_planner": "ballbot_planner.nodes.shape_planner:main",
+    "navigator": "ballbot_planner.nodes.navigator:main",
 }
 
 setup(

@@ -29,6 +29,7 @@ from ballbot_control.outer_loop import Reference
 from ballbot_planner.connecting import ConnectConfig, ConnectionPlanner
 from ballbot_planner.instantiation import planner_config
 from ballbot_planner.policy_planner import PolicyPlanner
+from ballbot_planner.segments import rotate_shape_by
 from ballbot_planner.supervisor import Follow, RequestMode, SetHeading, Supervisor, SupervisorConfig
 
 from .closed_loop import ClosedLoop, make_simulator, make_stack
@@ -156,9 +157,9 @@ class NavigationLoop:
         a = f.arrays
         rot = lambda k: self._to_odom(a[k], vectors=True)
         return Reference(np.asarray(f.t), self._to_odom(a["position"]), rot("velocity"),
-                         rot("acceleration"), _shape_to_odom(a["body_angles"], self.odom[2]),
-                         _shape_to_odom(a["body_rates"], self.odom[2]),
-                         _shape_to_odom(a["body_accels"], self.odom[2]))
+                         rot("acceleration"), rotate_shape_by(a["body_angles"], -self.odom[2]),
+                         rotate_shape_by(a["body_rates"], -self.odom[2]),
+                         rotate_shape_by(a["body_accels"], -self.odom[2]))
 
     def _scan(self, m) -> None:
         if m.scan is None:
@@ -216,12 +217,3 @@ class NavigationLoop:
         end = self.now_ns / NS + timeout
         self.run_until(end, lambda nav: nav.supervisor.state in ("succeeded", "failed"))
         return self.supervisor.state
-
-
-def _shape_to_odom(roll_pitch: np.ndarray, yaw: float) -> np.ndarray:
-    """[roll, pitch] of the map frame in odom (turned by -yaw): the lean vector (pitch,
-    -roll) turns like any vector."""
-    c, s = math.cos(yaw), math.sin(yaw)
-    lx, ly = roll_pitch[:, 1], -roll_pitch[:, 0]
-    mx, my = c * lx + s * ly, -s * lx + c * ly
-    return np.stack([-my, mx], 1)

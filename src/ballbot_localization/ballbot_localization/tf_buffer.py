@@ -69,6 +69,20 @@ class TransformBuffer:
         if cut:
             del s.stamps[:cut], s.transforms[:cut]
 
+    def set_message(self, msg, static: bool = False) -> list[str]:
+        """Record every transform of a tf2_msgs/TFMessage (or any object with its
+        fields); returns why any was refused (not finite, a frame name missing)."""
+        errors = []
+        for t in msg.transforms:
+            tr, q = t.transform.translation, t.transform.rotation
+            try:
+                self.set(t.header.frame_id.lstrip("/"), t.child_frame_id.lstrip("/"),
+                         int(t.header.stamp.sec) * 1_000_000_000 + int(t.header.stamp.nanosec),
+                         Transform((tr.x, tr.y, tr.z), (q.x, q.y, q.z, q.w)), static)
+            except ValueError as exc:
+                errors.append(str(exc))
+        return errors
+
     def clear(self) -> None:
         self._series.clear()
 

@@ -16,11 +16,15 @@ zero there and the motion joins a rest trim gracefully). Its duration is the sho
 that keeps the peak speed and acceleration within ``max_speed`` and ``max_accel`` (and
 at least ``min_duration``).
 
-Like a policy it has a domain: a tube of ``tube_position`` (m) about its reference
-position and ``tube_velocity`` (m/s) about its velocity, which the supervisor checks
-while it runs; and like a policy it is collision-checked: every point of the map within
-the footprint radius plus ``tube_position`` of its path must be free
-(:func:`path_clearance`, exact distances to the occupied cells' squares).
+Like a policy it has a domain: a tube about its reference, ``tube_velocity`` (m/s) wide
+in velocity and in position ``tube_position`` (m) wide, narrowed to ``tube_end`` at its
+two ends (the radius grows with the distance travelled from the start and shrinks with
+the distance left to the end): at rest at its ends the robot is where the reference is,
+and a connecting motion starts where the robot stands, which may be closer to an
+obstacle than a policy's domain allows. The supervisor checks the domain while the
+motion runs; and like a policy it is collision-checked: every point of the map within
+the footprint radius plus the tube's radius of a point of its path must be free
+(:func:`point_clearance`, exact distances to the occupied cells' squares).
 
 Units: m, s, map frame (REP-103).
 """
@@ -33,7 +37,7 @@ import numpy as np
 
 from .trajectories import Nonic
 
-__all__ = ["ConnectConfig", "ConnectingMotion", "ConnectionPlanner", "path_clearance",
+__all__ = ["ConnectConfig", "ConnectingMotion", "ConnectionPlanner", "point_clearance",
            "nonic_peaks"]
 
 
@@ -44,17 +48,21 @@ class ConnectConfig:
     max_accel: float            # m/s^2
     min_duration: float         # s
     tube_position: float        # m
+    tube_end: float             # m, the tube's position radius at both ends
     tube_velocity: float        # m/s
     max_distance: float         # m, farthest start set a connecting motion goes to
     candidates: int             # start sets tried per request, nearest (cheapest) first
     sample_period: float        # s
 
     def __post_init__(self):
-        for name in ("max_speed", "max_accel", "min_duration", "tube_position",
+        for name in ("max_speed", "max_accel", "min_duration", "tube_position", "tube_end",
                      "tube_velocity", "max_distance", "sample_period"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f"connect.{name} must be finite and > 0, got {v!r}")
+        if self.tube_end > self.tube_position:
+            raise ValueError(f"connect.tube_end ({self.tube_end}) must not exceed "
+                             f"connect.tube_position ({self.tube_position})")
         if int(self.candidates) < 1:
             raise ValueError(f"connect.candidates must be >= 1, got {self.candidates!r}")
 
@@ -86,6 +94,8 @@ class ConnectingMotion:
     body_angles: np.ndarray     # (N, 2) rad [roll, pitch]
     body_rates: np.ndarray      # (N, 2) rad/s
     body_accels: np.ndarray     # (N, 2) rad/s^2
+    tube: np.ndarray            # (N,) m, the domain's position radius (module doc)
+    tube_velocity: float        # m/s, the domain's velocity radius
     planner_sse: float          # m^2, the shape planner's fit of the ball motion
 
     @property
@@ -134,16 +144,20 @@ class ConnectionPlanner:
         pos[0], pos[-1] = 0.0, b - a             # exact rest ends (rounding is 1e-16)
         vel[[0, -1]] = 0.0
         acc[[0, -1]] = 0.0
+        c = self.config
+        travelled = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pos, axis=0), axis=1))])
+        tube = np.minimum(c.tube_position,
+                          c.tube_end + np.minimum(travelled, travelled[-1] - travelled))
         return ConnectingMotion(kind, t, pos + a, vel, acc, np.asarray(plan.qs, float),
                                 np.asarray(plan.qsd, float), np.asarray(plan.qsdd, float),
-                                float(plan.sse))
+                                tube, c.tube_velocity, float(plan.sse))
 
 
-def path_clearance(occupied: np.ndarray, resolution: float, origin, points,
-                   within: float) -> float:
-    """Smallest distance (m) from ``points`` (M, 2, map frame) to an occupied cell's
-    square of the grid (``occupied[row, col]``, row 0 at ``origin[1]``; cells off the
-    grid count as occupied), or inf when none lies within ``within`` of any point."""
+def point_clearance(occupied: np.ndarray, resolution: float, origin, points,
+                    within: float) -> np.ndarray:
+    """(M,) distance (m) from each of ``points`` (M, 2, map frame) to the nearest
+    occupied cell's square of the grid (``occupied[row, col]``, row 0 at ``origin[1]``;
+    cells off the grid count as occupied), inf where none lies within ``within``."""
     pts = np.asarray(points, dtype=float).reshape(-1, 2)
     ox, oy = (float(v) for v in origin)
     res = float(resolution)
@@ -158,10 +172,10 @@ def path_clearance(occupied: np.ndarray, resolution: float, origin, points,
     occ = off.copy()
     occ[~off] = occupied[R[~off], C[~off]]
     if not occ.any():
-        return math.inf
+        return np.full(len(pts), math.inf)
     lo_x = ox + C[occ] * res
     lo_y = oy + R[occ] * res
     dx = np.maximum(np.maximum(lo_x[None, :] - pts[:, :1], pts[:, :1] - lo_x[None, :] - res), 0.0)
     dy = np.maximum(np.maximum(lo_y[None, :] - pts[:, 1:], pts[:, 1:] - lo_y[None, :] - res), 0.0)
-    d = float(np.hypot(dx, dy).min())
-    return d if d <= within else math.inf
+    d = np.hypot(dx, dy).min(axis=1)
+    return np.where(d <= within, d, math.inf)

@@ -24,7 +24,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .instantiation import LibraryConfig, PolicyLibrary, instantiate, planner_config
+from .instantiation import (CoverageConfig, LibraryConfig, PolicyLibrary, instantiate,
+                            instantiate_to_coverage, planner_config)
 from .occupancy import CellChange, LaserHysteresis, ScanOccupancy
 from .policy_graph import (GoalError, PolicyGraph, PolicyTree, RepairResult, Replanner,
                            SurveillancePlan, build_graph, build_tree, check_goal_state,
@@ -53,9 +54,11 @@ class PolicyPlanner:
 
     def __init__(self, palette, grid, library_config: LibraryConfig, hysteresis: LaserHysteresis,
                  cost: str = "time", spacing: float | None = None, repair: str = "thesis",
-                 static_margin: float = 0.0):
+                 static_margin: float = 0.0, library: PolicyLibrary | None = None):
         t0 = time.perf_counter()
-        self.library: PolicyLibrary = instantiate(palette, grid, library_config, spacing)
+        self.library: PolicyLibrary = library if library is not None else \
+            instantiate(palette, grid, library_config, spacing)
+        self.coverage_history: list[dict] = []
         self.graph: PolicyGraph = build_graph(self.library)
         self.build_seconds = time.perf_counter() - t0
         self.laser = ScanOccupancy(self.library.grid, hysteresis, static_margin)
@@ -82,6 +85,21 @@ class PolicyPlanner:
     def from_config(cls, palette, grid, **library_overrides) -> "PolicyPlanner":
         """With the defaults of navigator.yaml (and the robot's footprint radius)."""
         return cls(palette, grid, **cls.configuration(**library_overrides))
+
+    @classmethod
+    def to_coverage(cls, palette, grid, coverage_config: CoverageConfig | None = None,
+                    **library_overrides) -> "PolicyPlanner":
+        """As ``from_config``, at the spacing the coverage rule of 5.3.1 picks
+        (``instantiate_to_coverage``: d halved until the coverage reaches
+        ``coverage.target`` or ``coverage.max_halvings`` are used); the spacings tried
+        are in ``coverage_history``."""
+        kw = cls.configuration(**library_overrides)
+        t0 = time.perf_counter()
+        library, history = instantiate_to_coverage(palette, grid, kw["library_config"], coverage_config)
+        planner = cls(palette, grid, library=library, **kw)
+        planner.coverage_history = history
+        planner.build_seconds = time.perf_counter() - t0      # the libraries tried and the graph
+        return planner
 
     # -- validity ----------------------------------------------------------------------
     @property

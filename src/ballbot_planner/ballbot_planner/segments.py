@@ -26,7 +26,7 @@ import numpy as np
 from .policy import rotation, state_rotation
 
 __all__ = ["Segment", "SegmentLabel", "policy_segment", "connect_segment", "join",
-           "rotate_shape", "REFERENCE_FIELDS", "SEGMENT_KINDS"]
+           "rotate_shape", "rotate_shape_by", "REFERENCE_FIELDS", "SEGMENT_KINDS"]
 
 REFERENCE_FIELDS = ("position", "velocity", "acceleration", "body_angles", "body_rates",
                     "body_accels")
@@ -34,12 +34,23 @@ SEGMENT_KINDS = ("policy", "connect_start", "connect_goal")
 NS = 1_000_000_000
 
 
-def rotate_shape(roll_pitch: np.ndarray, quarter_turns: int) -> np.ndarray:
-    """Planned [roll, pitch] (angles, rates or accelerations) of a motion turned by
-    ``quarter_turns``: the lean vector (pitch, -roll) turns with the motion."""
-    R = rotation(quarter_turns)
+def _turn_lean(roll_pitch: np.ndarray, R: np.ndarray) -> np.ndarray:
     lean = np.stack([roll_pitch[:, 1], -roll_pitch[:, 0]], 1) @ R.T
     return np.stack([-lean[:, 1], lean[:, 0]], 1)
+
+
+def rotate_shape(roll_pitch: np.ndarray, quarter_turns: int) -> np.ndarray:
+    """Planned [roll, pitch] (angles, rates or accelerations) of a motion turned by
+    ``quarter_turns`` (exactly): the lean vector (pitch, -roll) turns with the motion
+    (a positive pitch leans toward +x, a positive roll toward -y)."""
+    return _turn_lean(np.asarray(roll_pitch, float), rotation(quarter_turns))
+
+
+def rotate_shape_by(roll_pitch: np.ndarray, angle: float) -> np.ndarray:
+    """As ``rotate_shape`` for any angle (rad): [roll, pitch] of a motion expressed in a
+    frame turned by ``-angle`` (e.g. map -> odom)."""
+    c, s = math.cos(angle), math.sin(angle)
+    return _turn_lean(np.asarray(roll_pitch, float), np.array([[c, -s], [s, c]]))
 
 
 @dataclass(frozen=True)
@@ -73,8 +84,9 @@ class Segment:
     domain: np.ndarray | None = None     # (N, 4, 4)
     outer_domain: np.ndarray | None = None
     quarter_turns: int = 0
-    # connecting motions: tube half-widths (position m, velocity m/s)
-    tube: tuple[float, float] | None = None
+    # connecting motions: the tube's position radius per sample (m) and velocity radius (m/s)
+    tube: np.ndarray | None = None
+    tube_velocity: float = 0.0
     cost: float = 0.0                    # its cost in the tree's unit (s or m)
     meta: dict = field(default_factory=dict)
 
@@ -119,7 +131,8 @@ class Segment:
         e = np.asarray(z, dtype=float) - self.state(tau)
         if self.tube is not None:
             scale = 1.0 if outer else 0.5
-            r, v = self.tube[0] * scale, self.tube[1] * scale
+            r = self.tube[self._index(min(max(tau, 0.0), self.duration))] * scale
+            v = self.tube_velocity * scale
             return float(max(math.hypot(e[0], e[1]) / r, math.hypot(e[2], e[3]) / v) ** 2)
         P = (self.outer_domain if outer else self.domain)[self._index(min(max(tau, 0.0), self.duration))]
         el = state_rotation(self.quarter_turns).T @ e
@@ -131,7 +144,7 @@ class Segment:
     def outline_covariance(self, tau: float, outer: bool = True) -> np.ndarray:
         """(2, 2) S of the domain's (x, y) projection {p : p^T S^-1 p <= 1} at ``tau``."""
         if self.tube is not None:
-            r = self.tube[0] * (1.0 if outer else 0.5)
+            r = self.tube[self._index(min(max(tau, 0.0), self.duration))] * (1.0 if outer else 0.5)
             return np.eye(2) * r * r
         P = (self.outer_domain if outer else self.domain)[self._index(min(max(tau, 0.0), self.duration))]
         T = state_rotation(self.quarter_turns)
@@ -150,12 +163,13 @@ def policy_segment(library, node: int, cost: float = 0.0) -> Segment:
                    quarter_turns=r, cost=float(cost), meta={"policy_kind": p.kind})
 
 
-def connect_segment(motion, tube: tuple[float, float], cost: float) -> Segment:
+def connect_segment(motion, cost: float) -> Segment:
     """A ``connecting.ConnectingMotion`` as a segment with its tube domain."""
     label = SegmentLabel(-1, -1, motion.kind, float(motion.start[0]), float(motion.start[1]), 0.0)
     return Segment(motion.kind, label, motion.t, motion.position, motion.velocity,
                    motion.acceleration, motion.body_angles, motion.body_rates,
-                   motion.body_accels, tube=(float(tube[0]), float(tube[1])), cost=float(cost),
+                   motion.body_accels, tube=np.asarray(motion.tube, float),
+                   tube_velocity=float(motion.tube_velocity), cost=float(cost),
                    meta={"planner_sse": motion.planner_sse})
 
 

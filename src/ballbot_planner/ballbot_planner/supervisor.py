@@ -52,16 +52,16 @@ Times are simulated ns (stamps), positions m and velocities m/s in the map frame
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
-from .connecting import ConnectionPlanner, path_clearance
+from .connecting import ConnectionPlanner, point_clearance
 from .policy_graph import GoalError, check_goal_state
 from .segments import NS, Segment, SegmentLabel, connect_segment, join, policy_segment
 
 __all__ = ["Supervisor", "SupervisorConfig", "Follow", "RequestMode", "SetHeading", "Status",
-           "Switch", "STATES", "GoalError", "snap_heading"]
+           "Switch", "STATES", "GoalError", "snap_heading", "ellipse_outline"]
 
 STATES = ("idle", "planning", "executing", "recovering", "succeeded", "failed")
 BALANCING = ("balance", "station_keep", "velocity", "navigate", "standing_up")
@@ -623,7 +623,7 @@ class Supervisor:
         elif node == g.goal_node:
             if g.connect is None or seg.terminal:
                 return None
-            nxt = connect_segment(g.connect, self._tube(), g.connect.duration)
+            nxt = connect_segment(g.connect, g.connect.duration)
             nxt.goal_id, nxt.terminal = g.id, True
             return nxt
         nxt = int(self._tree(leg).next_to_goal[node])
@@ -637,10 +637,6 @@ class Supervisor:
         return self.planner.best_start(self.z, self._leg_now())
 
     # ---------------------------------------------------------------- connecting motions
-    def _tube(self) -> tuple[float, float]:
-        c = self.connector.config
-        return c.tube_position, c.tube_velocity
-
     def _connect_to_start(self, announce: bool = True) -> Segment | None:
         """A connecting motion from the robot (at rest) into the start set of the valid
         rest-start node that reaches the goal soonest (connecting time + cost to go)."""
@@ -661,7 +657,7 @@ class Supervisor:
             motion = self.connector.plan("connect_start", p, self._rest_start_xy[i])
             if not self._motion_clear(motion):
                 continue
-            seg = connect_segment(motion, self._tube(), move[np.flatnonzero(idx == i)[0]])
+            seg = connect_segment(motion, move[np.flatnonzero(idx == i)[0]])
             seg.meta["target"] = int(nodes[i])
             seg.leg, seg.goal_id = leg, self.goal.id
             if announce:
@@ -676,14 +672,16 @@ class Supervisor:
         """(rows, cols) bool: the static collision grid and the laser's obstacles."""
         return self.library.grid.occupied | self.planner.laser.dynamic
 
-    def _clearance(self, points, within: float) -> float:
+    def _clearance(self, points, within: float) -> np.ndarray:
         g = self.library.grid
-        return path_clearance(self.occupancy(), g.resolution, g.origin, points, within)
+        return point_clearance(self.occupancy(), g.resolution, g.origin, points, within)
 
     def _motion_clear(self, motion) -> bool:
-        need = self.radius + self.connector.config.tube_position
-        pts = _path_points(motion.position, 0.25 * self.library.grid.resolution)
-        return self._clearance(pts, need) >= need
+        """Every point within the footprint radius plus the tube's radius of the
+        motion's path is free (the path sampled every quarter cell)."""
+        pts, tube = _path_points(motion.position, motion.tube, 0.25 * self.library.grid.resolution)
+        need = self.radius + tube
+        return bool(np.all(self._clearance(pts, float(need.max())) >= need))
 
     def _segment_clear(self, seg: Segment) -> bool:
         if seg.kind == "policy":
@@ -691,7 +689,7 @@ class Supervisor:
         return self._motion_clear(seg)
 
     def _check_dynamic_clearance(self, xy) -> None:
-        if self._clearance(np.asarray(xy, float)[None, :], self.radius) < self.radius:
+        if self._clearance(np.asarray(xy, float)[None, :], self.radius)[0] < self.radius:
             raise GoalError("in_obstacle", f"goal ({xy[0]:.3f}, {xy[1]:.3f}) m: the robot's footprint "
                                            f"({self.radius:.3f} m) overlaps an obstacle the laser sees")
 
@@ -756,6 +754,35 @@ class Supervisor:
         step = max(1, int(math.ceil(len(path) / max_points)))
         return np.vstack([path[::step], path[-1:]])
 
+    def view(self, radius: float, slices: int = 5) -> dict:
+        """Polylines (map frame, (M, 2) arrays) of what the markers show: ``active``, the
+        running segment's D' at ``slices`` times from now to its end; ``plan``, the
+        reference to the goal; ``start_sets`` and ``policies``, the start sets and
+        motions of the tree's nodes that start within ``radius`` of the robot."""
+        out = {"active": [], "plan": [], "start_sets": [], "policies": []}
+        if self.state == "executing" and self.plan:
+            seg = self.plan[self.active]
+            now = max(0.0, (self.now - seg.start_ns) / NS)
+            for tau in np.linspace(min(now, seg.duration), seg.duration, slices):
+                out["active"].append(ellipse_outline(seg.state(tau)[:2], seg.outline_covariance(tau)))
+            path = self.plan_path(max_points=500)
+            if len(path):
+                out["plan"].append(path)
+        if self.goal is None or not self.planner.replanners:
+            return out
+        lib = self.library
+        tree = self._tree(self._leg_now())
+        near = np.flatnonzero((np.linalg.norm(lib.origin - self.z[:2], axis=1) <= radius)
+                              & self.planner.valid & np.isfinite(tree.cost_to_goal))
+        for node in near[:200]:
+            pl = lib.placement(int(node))
+            S = pl.D(0)
+            out["start_sets"].append(ellipse_outline(S.center[:2], np.linalg.inv(S.shape)[:2, :2], 16))
+            pos = pl.position()
+            out["policies"].append(pos[::max(1, len(pos) // 20)].tolist() + [pos[-1].tolist()])
+        out["policies"] = [np.asarray(p) for p in out["policies"]]
+        return out
+
     def max_graceful_jump(self) -> dict:
         """Largest reference jump (position m, velocity m/s, acceleration m/s^2) over the
         graceful switches so far: policy junctions at t_f and re-sent references."""
@@ -765,6 +792,13 @@ class Supervisor:
                 "position": max((s.jump_position for s in g), default=0.0),
                 "velocity": max((s.jump_velocity for s in g), default=0.0),
                 "acceleration": max((s.jump_acceleration for s in g), default=0.0)}
+
+
+def ellipse_outline(center, cov: np.ndarray, points: int = 24) -> np.ndarray:
+    """(points + 1, 2) closed outline of {c + p : p^T cov^-1 p <= 1}."""
+    L = np.linalg.cholesky(0.5 * (cov + cov.T) + 1e-12 * np.eye(2))
+    a = np.linspace(0.0, 2.0 * math.pi, points + 1)
+    return np.asarray(center, float) + np.stack([np.cos(a), np.sin(a)], 1) @ L.T
 
 
 def _follow_at(f: Follow, t_ns: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -778,10 +812,12 @@ def _follow_at(f: Follow, t_ns: int) -> tuple[np.ndarray, np.ndarray, np.ndarray
                  for k in ("position", "velocity", "acceleration"))
 
 
-def _path_points(position: np.ndarray, spacing: float) -> np.ndarray:
-    """Points along a sampled path no farther apart than ``spacing`` (m)."""
+def _path_points(position: np.ndarray, radius: np.ndarray, spacing: float):
+    """Points along a sampled path no farther apart than ``spacing`` (m), with the
+    per-sample ``radius`` at each (the smaller of the two samples around it)."""
     step = np.linalg.norm(np.diff(position, axis=0), axis=1)
     s = np.concatenate([[0.0], np.cumsum(step)])
     n = max(2, int(math.ceil(s[-1] / spacing)) + 1)
     q = np.linspace(0.0, s[-1], n)
-    return np.column_stack([np.interp(q, s, position[:, 0]), np.interp(q, s, position[:, 1])])
+    pts = np.column_stack([np.interp(q, s, position[:, 0]), np.interp(q, s, position[:, 1])])
+    return pts, np.interp(q, s, radius)

@@ -51,6 +51,7 @@ navigator:
       max_accel: 0.5               # m/s^2, peak acceleration of a connecting motion
       min_duration: 1.0            # s, shortest connecting motion
       tube_position: 0.2           # m, its domain: position error allowed about its reference (grown footprint for the collision check)
+      tube_end: 0.1                # m, the position tube's radius at the motion's two ends (it widens with the distance from them)
       tube_velocity: 0.3           # m/s, velocity error allowed about its reference
       max_distance: 1.0            # m, farthest start set a connecting motion goes to
       candidates: 8                # start sets (nearest or cheapest first) tried per connecting motion

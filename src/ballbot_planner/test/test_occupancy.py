@@ -162,3 +162,23 @@ def test_obstacle_distance_is_exact_to_the_cell_squares():
     assert grid.obstacle_distance((1.05, 1.05), 0.5) == 0.0
     assert grid.obstacle_distance((0.5, 1.5), 0.3) == np.inf
     assert grid.obstacle_distance((0.05, 1.5), 0.3) == pytest.approx(0.05)   # off-grid counts
+
+
+def test_returns_next_to_the_static_map_are_the_map_not_new_obstacles():
+    grid = _scan_grid()                     # walls: the outer ring of 0.1 m cells
+    pose = (2.05, 2.05, math.pi)            # looking at the wall cells x in [0, 0.1]
+    # returns a little in front of the wall's surface (range noise, localization error)
+    ranges = np.array([1.93, 1.91, 1.94])
+    for margin, marked in ((0.0, True), (0.15, False)):
+        laser = ScanOccupancy(grid, RULE, static_margin=margin)
+        for _ in range(3):
+            laser.integrate(ranges, -0.01, 0.01, 0.02, 5.0, pose)
+        assert laser.dynamic.any() == marked
+    # an object a cell farther from the wall is still seen
+    laser = ScanOccupancy(grid, RULE, static_margin=0.15)
+    for _ in range(3):
+        laser.integrate(np.array([1.6]), 0.0, 0.0, 0.02, 5.0, pose)
+    row, col = laser.grid.cell_of((0.45, 2.05))
+    assert laser.dynamic[row, col] and laser.dynamic.sum() == 1
+    with pytest.raises(ValueError, match="static_margin"):
+        ScanOccupancy(grid, RULE, static_margin=-0.1)

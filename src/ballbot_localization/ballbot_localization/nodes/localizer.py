@@ -46,7 +46,7 @@ from ..tf_buffer import TransformBuffer, TransformError
 from ballbot_common import qos
 
 from .common import (PACKAGE, frame_name, in_unit_interval,
-                     non_negative, ns_to_stamp, positive, stamp_ns, steady_timer, to_transform,
+                     non_negative, ns_to_stamp, positive, stamp_ns, steady_timer,
                      transform_stamped, yaw_of)
 
 
@@ -204,12 +204,8 @@ class LocalizerNode(BallbotNode):
         self._try_pending(force=False)
 
     def _on_tf(self, msg: TFMessage, static: bool = False) -> None:
-        for t in msg.transforms:
-            try:
-                self.tf.set(t.header.frame_id.lstrip("/"), t.child_frame_id.lstrip("/"),
-                            stamp_ns(t.header.stamp), to_transform(t.transform), static)
-            except ValueError as exc:
-                self.get_logger().warn(f"transform refused: {exc}", throttle_duration_sec=5.0)
+        for error in self.tf.set_message(msg, static):
+            self.get_logger().warn(f"transform refused: {error}", throttle_duration_sec=5.0)
         if not static:
             self._try_pending(force=False)
 

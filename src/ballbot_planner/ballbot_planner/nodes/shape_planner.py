@@ -14,17 +14,17 @@ from __future__ import annotations
 import threading
 
 import numpy as np
-from builtin_interfaces.msg import Duration
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 
 from ballbot_dynamics import MODEL_NAMES
 from ballbot_common.node_params import declare_from_config
 from ballbot_common.node_main import run
 from ballbot_common.node import BallbotNode
-from ballbot_msgs.msg import ReferencePoint, ReferenceTrajectory, ShapeTrajectory
+from ballbot_msgs.msg import ReferenceTrajectory, ShapeTrajectory
 from ballbot_msgs.srv import PlanShapeTrajectory
 
 from ..planning_service import PlanningService, ServiceConfig
+from .messages import reference_trajectory
 from ..shape_planner import SHAPE_MAPS
 from ..trajectories import Spline, straight_line
 
@@ -72,11 +72,6 @@ VALIDATORS = {
 }
 
 
-def _duration(t: float) -> Duration:
-    ns = int(round(t * 1e9))
-    return Duration(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
-
-
 def shape_message(plan) -> ShapeTrajectory:
     return ShapeTrajectory(model=plan.model, shape_names=list(plan.shape_names),
                            time=plan.t.tolist(), values=plan.qs.ravel().tolist(),
@@ -84,15 +79,9 @@ def shape_message(plan) -> ShapeTrajectory:
 
 
 def reference_message(plan, frame_id: str, stamp=None) -> ReferenceTrajectory:
-    msg = ReferenceTrajectory()
-    msg.header.frame_id = frame_id
-    if stamp is not None:
-        msg.header.stamp = stamp
-    msg.policy.id = -1
     names = plan.shape_names
     body = [(k, BODY_INDEX[nm]) for k, nm in enumerate(names) if nm in BODY_INDEX]
     arms = [(k, ARM_NAMES.index(nm)) for k, nm in enumerate(names) if nm in ARM_NAMES]
-    msg.has_arms = bool(arms)
     N, nx = plan.position.shape
 
     def xy(a):
@@ -100,18 +89,17 @@ def reference_message(plan, frame_id: str, stamp=None) -> ReferenceTrajectory:
         out[:, :nx] = a
         return out
 
-    pos, vel, acc = xy(plan.position), xy(plan.velocity), xy(plan.acceleration)
     ba, br, bac = np.zeros((N, 2)), np.zeros((N, 2)), np.zeros((N, 2))
     aa, ar = np.zeros((N, 4)), np.zeros((N, 4))
     for k, j in body:
         ba[:, j], br[:, j], bac[:, j] = plan.qs[:, k], plan.qsd[:, k], plan.qsdd[:, k]
     for k, j in arms:
         aa[:, j], ar[:, j] = plan.qs[:, k], plan.qsd[:, k]
-    # one constructor call per point (cheaper than filling a default point field by field)
-    msg.points = [ReferencePoint(time_from_start=_duration(t), position=pos[i], velocity=vel[i],
-                                 acceleration=acc[i], body_angles=ba[i], body_rates=br[i],
-                                 body_accels=bac[i], arm_angles=aa[i], arm_rates=ar[i])
-                  for i, t in enumerate(plan.t.tolist())]
+    msg = reference_trajectory(frame_id, plan.t, xy(plan.position), xy(plan.velocity),
+                               xy(plan.acceleration), ba, br, bac,
+                               aa if arms else None, ar if arms else None)
+    if stamp is not None:
+        msg.header.stamp = stamp
     return msg
 
 
