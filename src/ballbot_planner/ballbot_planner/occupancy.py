@@ -199,7 +199,10 @@ def as_grid_map(source, unknown_is_occupied: bool = True) -> GridMap:
         yaw = _yaw_of_quaternion(pose.orientation)
         if abs(yaw) > 1e-9:
             raise MapFormatError(f"{where}: a rotated origin (yaw {yaw:.4g} rad) is not supported")
-        return _from_values(data.reshape(height, width), info.resolution,
+        # MapMetaData.resolution is a float32: 0.05 arrives as 0.0500000007, which would
+        # misalign every resampled cell edge; take the decimal it was written as
+        resolution = float(str(np.float32(info.resolution)))
+        return _from_values(data.reshape(height, width), resolution,
                             (pose.position.x, pose.position.y), unknown_is_occupied, where)
     data = getattr(source, "data", None)
     if data is not None and np.ndim(data) == 2 and hasattr(source, "resolution"):

@@ -30,6 +30,16 @@ def test_occupancy_grid_message_is_read_row_major_from_the_bottom():
     assert tuple(grid.cell_of((1.25, 2.15))) == (1, 2)
 
 
+def test_the_float32_resolution_of_a_message_resamples_without_spurious_cells():
+    occ = np.zeros((74, 74), np.int8)
+    occ[:2, :] = occ[-2:, :] = occ[:, :2] = occ[:, -2:] = 100          # 0.1 m walls
+    as_float32 = float(np.float32(0.05))                                 # 0.0500000007
+    grid = as_grid_map(_occupancy_grid(occ.ravel(), 74, 74, as_float32, (-0.1, -0.1)))
+    assert grid.resolution == 0.05
+    coarse = grid.resampled(0.1)
+    assert coarse.shape == (37, 37) and coarse.occupied.sum() == 4 * 36   # the walls, no more
+
+
 def test_simulator_style_map_objects_are_read():
     sim = SimpleNamespace(data=np.array([[0, 100], [0, 0]], np.int8), resolution=0.05,
                           origin=(-0.1, -0.1, 0.0), source="lab.yaml")

@@ -331,41 +331,53 @@ class NavigatorNode(BallbotNode):
             return None
         return t
 
-    def _in_map(self, frame: str, stamp: int):
-        """map <- ``frame`` (newest), or None."""
+    def _in_map(self, frame: str):
+        """map <- ``frame`` (the newest), through odom when /tf has no direct path; None
+        when no transform is available."""
         from ballbot_localization.tf_buffer import TransformError
         frame = frame.lstrip("/")
-        if frame == self.frames[0]:
+        gf, of = self.frames
+        if frame == gf:
             return Transform()
+        map_odom = self.map_from_odom()
+        if frame == of:
+            return map_odom
         try:
-            return self.tf.lookup(self.frames[0], frame, None)
+            return self.tf.lookup(gf, frame, None)
+        except TransformError:
+            pass
+        try:
+            return None if map_odom is None else map_odom * self.tf.lookup(of, frame, None)
         except TransformError:
             return None
 
     # ================================================================ state
     def _on_truth(self, msg: BallbotState) -> None:
         self.truth = msg
+        if self.p["state_source"] == "ground_truth":
+            self._check(stamp_ns(msg.header.stamp), np.array([msg.x, msg.y, msg.vx, msg.vy]),
+                        float(msg.yaw))
 
     def _on_state(self, msg: BallbotState) -> None:
         self.estimate = msg
         self.mode = msg.mode
+        if self.p["state_source"] != "localization":
+            return
         k = stamp_ns(msg.header.stamp)
-        self.state_ns = k
+        self.state_ns = max(self.state_ns, k)
+        T = self.map_from_odom()
+        if T is None:
+            return
+        c, s = math.cos(T.yaw), math.sin(T.yaw)
+        p = T.apply(np.array([[msg.x, msg.y, 0.0]]))[0]
+        self._check(k, np.array([p[0], p[1], c * msg.vx - s * msg.vy, s * msg.vx + c * msg.vy]),
+                    float(msg.yaw + T.yaw))
+
+    def _check(self, k: int, z: np.ndarray, yaw: float) -> None:
+        """A supervisor check at ``k`` (ns) with the state in the map, at supervisor.rate."""
+        self.state_ns = max(self.state_ns, k)
         if self.core is None or k - self.last_check_ns < self.check_ns:
             return
-        if self.p["state_source"] == "ground_truth":
-            if self.truth is None:
-                return
-            t = self.truth
-            z, yaw = np.array([t.x, t.y, t.vx, t.vy]), float(t.yaw)
-        else:
-            T = self.map_from_odom()
-            if T is None:
-                return
-            c, s = math.cos(T.yaw), math.sin(T.yaw)
-            p = T.apply(np.array([[msg.x, msg.y, 0.0]]))[0]
-            z = np.array([p[0], p[1], c * msg.vx - s * msg.vy, s * msg.vx + c * msg.vy])
-            yaw = float(msg.yaw + T.yaw)
         self.last_check_ns = k
         before = (self.core.state, self.core.status().active)
         self._run(self.core.update(k, z, yaw, self.mode))
@@ -486,7 +498,7 @@ class NavigatorNode(BallbotNode):
         for v in values:
             if np.linalg.norm(v[3:]) < 1e-9:
                 raise GoalError("not_finite", "the goal's orientation quaternion has zero length")
-        T = self._in_map(frame, stamp_ns(msg.header.stamp))
+        T = self._in_map(frame)
         if T is None:
             raise GoalError("wrong_frame", f"goal in frame {frame!r}: no transform from it to "
                                            f"{self.frames[0]!r} is available (give the goal in "
