@@ -113,7 +113,7 @@ def test_unimplemented_subcommand_says_so(monkeypatch, capsys):
 
 
 def test_every_subcommand_has_help():
-    for cmd in ["setup", "demo", "test", "launch", "run", "exec", "goal", "push", "bag",
+    for cmd in ["setup", "demo", "test", "launch", "run", "exec", "goal", "patrol", "push", "bag",
                 "plot", "bench"]:
         out = subprocess.run([str(ROOT / "ballbot"), cmd, "--help"], capture_output=True,
                              text=True, timeout=120)

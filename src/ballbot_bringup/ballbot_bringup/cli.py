@@ -90,7 +90,20 @@ def cmd_goal(args: argparse.Namespace) -> int:
         print(f"ballbot goal: goal must be finite, got x={args.x} y={args.y} yaw={args.yaw}",
               file=sys.stderr)
         return 2
-    return client.publish_goal(args.x, args.y, args.yaw, wait=args.wait)
+    return client.publish_goal(args.x, args.y, args.yaw, wait=args.wait, timeout=args.timeout)
+
+
+def cmd_patrol(args: argparse.Namespace) -> int:
+    from . import client
+    values = list(args.coordinates)
+    if len(values) < 4 or len(values) % 2:
+        print("ballbot patrol: give at least two goals as X1 Y1 X2 Y2 ...", file=sys.stderr)
+        return 2
+    if not all(math.isfinite(v) for v in values) or args.loops < 0:
+        print("ballbot patrol: coordinates must be finite and --loops >= 0", file=sys.stderr)
+        return 2
+    points = [(values[i], values[i + 1]) for i in range(0, len(values), 2)]
+    return client.patrol(points, loops=args.loops, wait=args.wait)
 
 
 def cmd_push(args: argparse.Namespace) -> int:
@@ -167,14 +180,33 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("command", nargs=argparse.REMAINDER)
     p.set_defaults(func=cmd_exec)
 
-    p = sub.add_parser("goal", help="publish a goal on goal_pose (frame map)",
-                       description="Publish a geometry_msgs/PoseStamped on goal_pose.")
+    p = sub.add_parser("goal", help="send the navigator a goal (goal_pose, frame map) and "
+                                    "follow it to its end",
+                       description="Publish a geometry_msgs/PoseStamped on goal_pose, print "
+                                   "navigator/status until the goal succeeds (exit 0) or fails "
+                                   "or is rejected (exit 1, with the reason).")
     p.add_argument("x", type=float, help="m, map frame")
     p.add_argument("y", type=float, help="m, map frame")
-    p.add_argument("--yaw", type=float, default=0.0, help="rad (default 0)")
+    p.add_argument("--yaw", type=float, default=0.0, help="rad, heading at the goal (default 0)")
     p.add_argument("--wait", type=float, default=5.0,
                    help="s to wait for a subscriber (the navigator) before failing")
+    p.add_argument("--timeout", type=float, default=600.0,
+                   help="wall s to wait for the result (default 600)")
     p.set_defaults(func=cmd_goal)
+
+    p = sub.add_parser("patrol", help="surveillance: cyclic goals on surveillance_goals, "
+                                      "print each goal reached",
+                       description="Publish the goals X1 Y1 X2 Y2 ... (m, frame map; each "
+                                   "passed heading toward the next, at the navigator's "
+                                   "surveillance speed) on surveillance_goals and print the "
+                                   "goals reached. Ctrl-C (or --loops) cancels the patrol.")
+    p.add_argument("coordinates", type=float, nargs="+", metavar="X Y",
+                   help="goal coordinates, m, frame map: X1 Y1 X2 Y2 ...")
+    p.add_argument("--loops", type=int, default=0,
+                   help="stop after this many loops (exit 0); 0 = until Ctrl-C")
+    p.add_argument("--wait", type=float, default=5.0,
+                   help="s to wait for a subscriber (the navigator) before failing")
+    p.set_defaults(func=cmd_patrol)
 
     p = sub.add_parser("push", help="push the simulated robot (hw_sim/apply_disturbance)",
                        description="Apply a horizontal force to the body, map frame.")

@@ -61,7 +61,7 @@ from .policy_graph import GoalError, check_goal_state
 from .segments import NS, Segment, SegmentLabel, connect_segment, join, policy_segment
 
 __all__ = ["Supervisor", "SupervisorConfig", "Follow", "RequestMode", "SetHeading", "Status",
-           "Switch", "STATES", "GoalError", "snap_heading", "ellipse_outline"]
+           "Switch", "STATES", "GoalError", "ellipse_outline"]
 
 STATES = ("idle", "planning", "executing", "recovering", "succeeded", "failed")
 BALANCING = ("balance", "station_keep", "velocity", "navigate", "standing_up")
@@ -156,11 +156,6 @@ class Status:
     detail: str = ""                    # what the state is waiting for
 
 
-def snap_heading(yaw: float) -> float:
-    """The nearest multiple of 90 deg (constant-velocity trims run along grid axes)."""
-    return (round(float(yaw) / (math.pi / 2.0)) % 4) * (math.pi / 2.0)
-
-
 class _Fail(Exception):
     pass
 
@@ -241,8 +236,9 @@ class Supervisor:
                                 if motion is not None else ""))
 
     def set_surveillance(self, t_ns: int, poses) -> None:
-        """Cyclic goals (K, 3) x, y, heading of travel (snapped to a grid axis), passed
-        at ``surveillance.speed``; repeated until a new goal or a cancel."""
+        """Cyclic goals (K, 3) x, y, heading of travel, passed at ``surveillance.speed``
+        along the grid axis nearest to the heading that a cruise policy passes the goal
+        along; repeated until a new goal or a cancel."""
         poses = np.asarray(poses, dtype=float)
         if poses.ndim != 2 or poses.shape[1] != 3 or len(poses) < 2:
             raise GoalError("not_finite", f"surveillance needs at least two poses (x, y, yaw), got "
@@ -253,7 +249,7 @@ class Supervisor:
             check_goal_state(self.library, p[:2])
             self._check_dynamic_clearance(p[:2])
         v = self.config.surveillance_speed
-        heading = np.array([snap_heading(a) for a in poses[:, 2]])
+        heading = np.array([self._cruise_heading(p, v) for p in poses])
         states = np.column_stack([poses[:, :2], v * np.round(np.cos(heading)),
                                   v * np.round(np.sin(heading))])
         saved = (self.planner.replanners, self.planner.surveillance)
@@ -267,6 +263,20 @@ class Supervisor:
                           states)
         self.arrivals = 0
         self._new_goal(t_ns, f"surveillance of {len(poses)} goals at {v:g} m/s")
+
+    def _cruise_heading(self, pose, speed: float) -> float:
+        """The grid axis nearest to the pose's heading along which a valid cruise
+        policy passes the goal at ``speed`` (GoalError not_covered if none does)."""
+        axes = sorted((k * math.pi / 2 for k in range(4)),
+                      key=lambda a: abs(math.remainder(a - pose[2], 2 * math.pi)))
+        for a in axes:
+            z = (pose[0], pose[1], speed * round(math.cos(a)), speed * round(math.sin(a)))
+            if self.library.nodes_containing(np.array(z, float), "goal", kinds=("cruise",),
+                                             valid=self.planner.valid).size:
+                return a
+        raise GoalError("not_covered", f"no valid cruise policy at {speed:g} m/s passes the "
+                                       f"surveillance goal ({pose[0]:.3f}, {pose[1]:.3f}) m "
+                                       "along any grid axis")
 
     def cancel(self, t_ns: int, why: str = "cancelled") -> list:
         """Stop navigating: the backup controller brings the robot to rest."""

@@ -66,4 +66,4 @@ navigator:
       connect_radius: 0.36         # m: a goal is reached from the nearest valid rest policy within this (a connecting motion from its lattice point)
       exact_tolerance: 0.005       # m: a goal this close to a rest policy's lattice point needs no connecting motion
     surveillance:
-      speed: 0.5                   # m/s, speed through the surveillance goals (a cruise trim's; headings snapped to grid axes)
+      speed: 0.5                   # m/s, speed through the surveillance goals (a cruise trim's), along the grid axis nearest to each goal's heading that a cruise policy passes it along

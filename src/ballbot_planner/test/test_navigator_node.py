@@ -19,7 +19,7 @@ from ballbot_msgs.srv import SetMode
 from ballbot_planner.nodes.navigator import NavigatorNode
 from ballbot_planner.procedural_maps import lab_like_map
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import PoseArray, PoseStamped
+from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import OccupancyGrid, Path
 from std_msgs.msg import Float64
 from visualization_msgs.msg import MarkerArray
@@ -97,7 +97,7 @@ class IdealRobot:
         vel = np.array([np.interp(tau, t, [p.velocity[i] for p in pts]) for i in (0, 1)])
         return pos, vel
 
-    def step(self, dt=0.02):
+    def step(self, dt=0.05):
         self.t += int(dt * NS)
         p, v = self.sample()
         for pub in (self.pub_state, self.pub_truth):
@@ -131,7 +131,8 @@ def setup(ros):
     map_pub.publish(grid_message(lab_like_map()))
     node = ros.add(NavigatorNode(palette=full_palette(), context=ros.context, parameter_overrides=[
         Parameter("state_source", value="ground_truth"), Parameter("status_rate", value=5.0),
-        Parameter("markers_rate", value=5.0), Parameter("diagnostics_period", value=0.5)]))
+        Parameter("markers_rate", value=5.0), Parameter("diagnostics_period", value=0.5),
+        Parameter("supervisor.rate", value=20.0)]))
     ros.wait_for(lambda: node.core is not None, 30.0, "the policy library")
     robot.navigator = node
     drive(ros, robot, lambda: node.core.now > 0 or robot.t > 2 * NS)
@@ -178,7 +179,7 @@ def test_topic_goals_bad_goals_and_the_outputs(ros, setup):
     assert np.hypot(*(robot.position() - (3.0, 0.5))) < 1e-6
 
 
-def test_the_action_bad_goals_preemption_and_surveillance(ros, setup):
+def test_the_action_bad_goals_and_preemption(ros, setup):
     probe, robot, node = setup
     client = ActionClient(probe, NavigateToPose, "navigate_to_pose")
     assert client.wait_for_server(timeout_sec=10.0)
@@ -211,16 +212,29 @@ def test_the_action_bad_goals_preemption_and_surveillance(ros, setup):
     goal_pub.publish(pose(0.5, 0.5))
     drive(ros, robot, again.done)
     assert not again.result().result.success and "preempted" in again.result().result.message
-    # surveillance on the topic, cancelled by an empty goal list
-    sv = probe.create_publisher(PoseArray, "surveillance_goals", 10)
-    ros.wait_for(lambda: sv.get_subscription_count() > 0, 10.0)
-    arr = PoseArray()
-    arr.header.frame_id = "map"
-    for x, y, yaw in [(2.0, 0.5, 0.0), (3.0, 2.0, math.pi / 2), (1.5, 3.0, math.pi), (0.5, 1.5, -math.pi / 2)]:
-        arr.poses.append(pose(x, y, yaw).pose)
-    sv.publish(arr)
-    drive(ros, robot, lambda: node.core.loops >= 1, timeout=120.0)
-    assert node.core.state == "executing" and node.core.arrivals >= 4
-    sv.publish(PoseArray())
-    drive(ros, robot, lambda: robot.last_status().state == "idle")
-    assert robot.mode == "station_keep"
+
+
+def test_the_goal_and_patrol_commands_follow_the_status_to_the_end(ros, setup):
+    import subprocess
+    from pathlib import Path
+    probe, robot, node = setup
+    ballbot = Path(__file__).resolve().parents[3] / "ballbot"
+
+    def command(*args, timeout=120.0):
+        proc = subprocess.Popen([str(ballbot), *args], stdout=subprocess.PIPE,
+                                stderr=subprocess.PIPE, text=True)
+        drive(ros, robot, lambda: proc.poll() is not None, timeout=timeout)
+        out, err = proc.communicate()
+        return proc.returncode, out, err
+
+    code, out, err = command("goal", "3.0", "0.5", "--yaw", "1.0")
+    assert code == 0, out + err
+    assert "executing" in out and "succeeded" in out.splitlines()[-1]
+    assert np.hypot(*(robot.position() - (3.0, 0.5))) < 1e-6 and robot.yaw == pytest.approx(1.0)
+    code, out, err = command("goal", "1.25", "2.25")
+    assert code == 1 and "goal rejected (in_obstacle)" in err
+    code, out, err = command("patrol", "2.0", "0.5", "3.0", "2.0", "1.5", "3.0", "0.5", "1.5",
+                             "--loops", "1", timeout=180.0)
+    assert code == 0, out + err
+    assert "4 goals, 1 loops" in out
+    drive(ros, robot, lambda: robot.last_status().state == "idle")     # the patrol was cancelled

@@ -11,8 +11,9 @@ Inputs:
   another frame is refused. A new valid goal preempts the current one; a bad one is
   refused with its reason in ``navigator/status.last_error`` and the run goes on.
 * ``surveillance_goals`` (geometry_msgs/PoseArray): cyclic goals passed at
-  ``surveillance.speed`` along each pose's heading (snapped to a grid axis), repeated
-  until a new goal or a cancel; an empty array cancels.
+  ``surveillance.speed`` along the grid axis nearest to each pose's heading that a
+  cruise policy passes it along, repeated until a new goal or a cancel; an empty array
+  cancels.
 * action ``navigate_to_pose`` (ballbot_msgs/action/NavigateToPose): the same as a goal
   on ``goal_pose`` with feedback (state, active policy, cost to goal, distance), cancel
   and preemption; a bad goal is aborted at once with the reason as the result message.
@@ -44,6 +45,7 @@ from geometry_msgs.msg import Point, PoseArray, PoseStamped
 from nav_msgs.msg import OccupancyGrid, Path
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
 from rclpy.clock import Clock, ClockType
+from rclpy.exceptions import InvalidHandle
 from rclpy.task import Future
 from sensor_msgs.msg import LaserScan
 from std_msgs.msg import ColorRGBA, Float64
@@ -518,12 +520,15 @@ class NavigatorNode(BallbotNode):
         success, message = await run_.done
         result = NavigateToPose.Result(success=bool(success), message=message,
                                        time_taken=time.monotonic() - run_.started)
-        if handle.is_cancel_requested and not success:
-            handle.canceled()
-        elif success:
-            handle.succeed()
-        else:
-            handle.abort()
+        try:
+            if handle.is_cancel_requested and not success:
+                handle.canceled()
+            elif success:
+                handle.succeed()
+            else:
+                handle.abort()
+        except InvalidHandle:               # the node is being destroyed
+            pass
         return result
 
     def _adopt_action(self, run_: _ActionRun | None) -> None:
@@ -707,6 +712,14 @@ class NavigatorNode(BallbotNode):
         arr = DiagnosticArray(status=[st])
         arr.header.stamp = to_stamp(self.get_clock().now().nanoseconds)
         self.pub_diag.publish(arr)
+
+
+    def destroy_node(self):
+        for run_ in [self.action, self.pending[2] if self.pending else None]:
+            if run_ is not None:
+                self._end_action(run_, False, "the navigator is shutting down")
+        self.action_server.destroy()
+        return super().destroy_node()
 
 
 def main(args=None):
