@@ -67,31 +67,47 @@ def _node(name: str):
     return rclpy.create_node(name)
 
 
+def _publish_to_navigator(node, msg_type, topic: str, command: str, wait: float):
+    """A reliable publisher on ``topic`` once the navigator subscribes, and the status
+    watch: (publisher, watch), or None (said why) when nobody subscribes in ``wait`` s."""
+    import rclpy
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    pub = node.create_publisher(msg_type, topic, QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE))
+    watch = StatusWatch(node)
+    if not _wait_for(lambda: pub.get_subscription_count() > 0, wait, node, rclpy.spin_once):
+        print(f"ballbot {command}: nobody subscribes to {topic} after {wait:.1f} s "
+              "(is the navigator running?)", file=sys.stderr)
+        return None
+    _wait_for(lambda: watch.latest is not None, 1.0, node, rclpy.spin_once)
+    return pub, watch
+
+
+def _send(pub, watch: StatusWatch, msg) -> tuple[int, str]:
+    """Publish ``msg``: (status messages seen before, the last error before)."""
+    seen = watch.received
+    before = watch.latest.last_error if watch.latest is not None else ""
+    pub.publish(msg)
+    return seen, before
+
+
 def publish_goal(x: float, y: float, yaw: float, wait: float = 5.0, timeout: float = 600.0) -> int:
     """Publish one PoseStamped on goal_pose (frame map), then print the navigator's
     status until the goal succeeds (exit 0) or fails or is rejected (exit 1)."""
     import rclpy
     from geometry_msgs.msg import PoseStamped
-    from rclpy.qos import QoSProfile, ReliabilityPolicy
 
     node = _node("ballbot_goal_cli")
     try:
-        pub = node.create_publisher(PoseStamped, "goal_pose",
-                                    QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE))
-        watch = StatusWatch(node)
-        if not _wait_for(lambda: pub.get_subscription_count() > 0, wait, node, rclpy.spin_once):
-            print(f"ballbot goal: nobody subscribes to goal_pose after {wait:.1f} s "
-                  "(is the navigator running?)", file=sys.stderr)
+        ready = _publish_to_navigator(node, PoseStamped, "goal_pose", "goal", wait)
+        if ready is None:
             return 1
+        pub, watch = ready
         msg = PoseStamped()
         msg.header.frame_id = "map"
         msg.header.stamp = node.get_clock().now().to_msg()
         msg.pose.position.x, msg.pose.position.y = float(x), float(y)
         msg.pose.orientation.z, msg.pose.orientation.w = math.sin(yaw / 2), math.cos(yaw / 2)
-        _wait_for(lambda: watch.latest is not None, 1.0, node, rclpy.spin_once)
-        seen = watch.received
-        before = watch.latest.last_error if watch.latest is not None else ""
-        pub.publish(msg)
+        seen, before = _send(pub, watch, msg)
         print(f"goal published: x={x:.3f} m, y={y:.3f} m, yaw={yaw:.3f} rad (frame map)", flush=True)
         return _follow_goal(node, watch, seen, before, (x, y), timeout)
     finally:
@@ -134,17 +150,14 @@ def patrol(points: list[tuple[float, float]], loops: int = 0, wait: float = 5.0)
     cancels the patrol (an empty goal list)."""
     import rclpy
     from geometry_msgs.msg import Pose, PoseArray
-    from rclpy.qos import QoSProfile, ReliabilityPolicy
 
     node = _node("ballbot_patrol_cli")
-    pub = node.create_publisher(PoseArray, "surveillance_goals",
-                                QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE))
-    watch = StatusWatch(node)
+    ready = _publish_to_navigator(node, PoseArray, "surveillance_goals", "patrol", wait)
+    if ready is None:
+        rclpy.try_shutdown()
+        return 1
+    pub, watch = ready
     try:
-        if not _wait_for(lambda: pub.get_subscription_count() > 0, wait, node, rclpy.spin_once):
-            print(f"ballbot patrol: nobody subscribes to surveillance_goals after {wait:.1f} s "
-                  "(is the navigator running?)", file=sys.stderr)
-            return 1
         msg = PoseArray()
         msg.header.frame_id = "map"
         msg.header.stamp = node.get_clock().now().to_msg()
@@ -155,10 +168,7 @@ def patrol(points: list[tuple[float, float]], loops: int = 0, wait: float = 5.0)
             p.position.x, p.position.y = float(x), float(y)
             p.orientation.z, p.orientation.w = math.sin(yaw / 2), math.cos(yaw / 2)
             msg.poses.append(p)
-        _wait_for(lambda: watch.latest is not None, 1.0, node, rclpy.spin_once)
-        seen = watch.received
-        before = watch.latest.last_error if watch.latest is not None else ""
-        pub.publish(msg)
+        seen, before = _send(pub, watch, msg)
         print(f"patrol published: {len(points)} goals (frame map)", flush=True)
         return _follow_patrol(node, watch, seen, before, points, loops)
     except KeyboardInterrupt:
