@@ -88,7 +88,7 @@ class LegParams:
     max_rest_tilt: float                  # rad
     sit_timeout: float                    # s, legs down without all contacts: a fault
     watchdog_recovery_time: float         # s of status ok with all hoofs down ending WATCHDOG
-    initial_mode: str                     # auto | rest | balance
+    initial_mode: str                     # auto | rest | a TARGET_MODES mode
 
 
 class _LegVelocityLoop:

@@ -27,7 +27,6 @@ DESCRIPTIONS = {
     "control_rate": "Hz, control rate; the LQR cascade is verified at this sampling period",
     "model": "ballbot_dynamics model linearized for the design (ballbot_3d or ballbot_3d_arms)",
     "design_file": "YAML of config/ with the LQR weights shared with outer_loop",
-    "max_current": "A, per roller motor current limit",
     "integral_limit": "N m, largest ball torque from the integral term, per plane",
     "friction_viscous": "fraction (0..1) of the model's viscous drive friction D_v compensated",
     "friction_coulomb": "fraction (0..1) of the model's Coulomb drive friction D_c compensated",
@@ -40,7 +39,7 @@ DESCRIPTIONS = {
     "outer_loop_lag": "on: tick k uses body_angle_cmd of tick k-1 (the outer loop beside the balance loop); off: of tick k; auto: on if the cascade is stable with that delay",
     "diagnostics_period": "wall s between diagnostics messages",
 }
-VALIDATORS = {"control_rate": CONTROL_RATE, "max_current": positive, "integral_limit": non_negative,
+VALIDATORS = {"control_rate": CONTROL_RATE, "integral_limit": non_negative,
               "friction_viscous": non_negative, "friction_coulomb": non_negative,
               "friction_smoothing": positive, "friction_torque_smoothing": positive,
               "max_lean_command": positive, "stale_periods": positive, "sync_timeout": positive,
