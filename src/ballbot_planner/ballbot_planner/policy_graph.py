@@ -215,23 +215,35 @@ def goal_node(library: PolicyLibrary, state, valid: np.ndarray | None = None,
 @dataclass
 class PolicyTree:
     """A single-goal optimal policy tree: ``cost_to_goal`` (N,) (inf: no path) and
-    ``next_to_goal`` (N,) (-1 at the goal and where there is no path)."""
+    ``next_to_goal`` (N,) (-1 at the goal and where there is no path).
+
+    The goal may be reached at several nodes (``roots``, e.g. one per copy of the lattice
+    when the spacing was halved, each entered at ``root_cost`` (s or m): the cost of what
+    follows it to the exact goal); ``goal`` is the first of them."""
     goal: int
     cost_to_goal: np.ndarray
     next_to_goal: np.ndarray
     cost: str
     valid: np.ndarray                    # (N,) bool the tree was built for
     seconds: float = 0.0
+    roots: np.ndarray | None = None      # (R,) goal nodes, default [goal]
+    root_cost: np.ndarray | None = None  # (R,) their costs, default 0
+
+    def __post_init__(self):
+        if self.roots is None:
+            self.roots = np.array([self.goal], np.int64)
+        if self.root_cost is None:
+            self.root_cost = np.zeros(len(self.roots))
 
     def reaches(self, node: int) -> bool:
         return bool(np.isfinite(self.cost_to_goal[node]))
 
     def path(self, node: int) -> list[int]:
-        """Nodes from ``node`` to the goal along ``next_to_goal`` ([] if no path)."""
+        """Nodes from ``node`` to a goal node along ``next_to_goal`` ([] if no path)."""
         if not self.reaches(node):
             return []
         out = [int(node)]
-        while out[-1] != self.goal:
+        while self.next_to_goal[out[-1]] >= 0:
             out.append(int(self.next_to_goal[out[-1]]))
             if len(out) > len(self.next_to_goal):
                 raise RuntimeError("policy tree has a cycle")
@@ -244,25 +256,41 @@ def _finish(dist: np.ndarray, pred: np.ndarray) -> tuple[np.ndarray, np.ndarray]
     return dist, nxt
 
 
-def build_tree(graph: PolicyGraph, goal: int, valid: np.ndarray | None = None,
-               cost: str = "time") -> PolicyTree:
+def build_tree(graph: PolicyGraph, goal, valid: np.ndarray | None = None,
+               cost: str = "time", root_cost=None) -> PolicyTree:
     """Alg. 5.1 (all nodes valid) / 5.2 (``valid`` (N,) bool): Dijkstra from ``goal``
-    over reversed edges, never through an invalid node."""
+    over reversed edges, never through an invalid node. ``goal`` may be several nodes
+    (the tree's ``roots``), each entered at ``root_cost`` (default 0): then Dijkstra
+    starts from a virtual node joined to each at its cost."""
     import time
     t0 = time.perf_counter()
     if cost not in COSTS:
         raise ValueError(f"cost must be one of {COSTS}, got {cost!r}")
     n = graph.size
     valid = np.ones(n, bool) if valid is None else np.asarray(valid, bool)
-    if not valid[goal]:
-        raise GoalError("goal_invalid", f"goal node {goal} is invalid (an obstacle covers it)")
+    roots = np.atleast_1d(np.asarray(goal, np.int64))
+    rc = np.zeros(roots.size) if root_cost is None else np.atleast_1d(np.asarray(root_cost, float))
+    if roots.size == 0 or rc.shape != roots.shape or not np.all(np.isfinite(rc) & (rc >= 0)):
+        raise ValueError(f"goal nodes {roots.tolist()} need as many finite costs >= 0, got {rc.tolist()}")
+    keep = valid[roots]
+    if not keep.any():
+        raise GoalError("goal_invalid", f"goal node {int(roots[0])} is invalid (an obstacle covers it)"
+                        if roots.size == 1 else "every goal node is invalid (obstacles cover them)")
     M = graph.reversed_matrix(cost)
     if not valid.all():
         data = np.where(valid[M.indices], M.data, np.inf)
         M = csr_matrix((data, M.indices, M.indptr), shape=M.shape)
-    dist, pred = dijkstra(M, directed=True, indices=goal, return_predecessors=True)
+    if roots.size == 1 and rc[0] == 0.0:
+        dist, pred = dijkstra(M, directed=True, indices=int(roots[0]), return_predecessors=True)
+    else:
+        src = roots[keep]
+        M = csr_matrix((np.concatenate([M.data, rc[keep]]), np.concatenate([M.indices, src]),
+                        np.append(M.indptr, M.indptr[-1] + src.size)), shape=(n + 1, n + 1))
+        dist, pred = dijkstra(M, directed=True, indices=n, return_predecessors=True)
+        dist, pred = dist[:n], np.where(pred[:n] == n, -1, pred[:n])
     dist, nxt = _finish(dist, pred)
-    return PolicyTree(goal, dist, nxt, cost, valid.copy(), time.perf_counter() - t0)
+    return PolicyTree(int(roots[0]), dist, nxt, cost, valid.copy(), time.perf_counter() - t0,
+                      roots, rc)
 
 
 def affected_nodes(order: np.ndarray, position: np.ndarray, size: np.ndarray,
@@ -352,7 +380,8 @@ def repair_tree(graph: PolicyGraph, base: PolicyTree, U: np.ndarray, valid: np.n
         nxt[Uv[exits]] = _best_exits(graph, Uv[exits], cost, node_cost)[1]
     if repoint is not None and repoint.size:
         nxt[repoint] = _best_exits(graph, repoint, cost, node_cost)[1]
-    return PolicyTree(base.goal, cost, nxt, base.cost, valid.copy(), time.perf_counter() - t0)
+    return PolicyTree(base.goal, cost, nxt, base.cost, valid.copy(), time.perf_counter() - t0,
+                      base.roots, base.root_cost)
 
 
 class _TightEdges:
@@ -382,6 +411,7 @@ class _TightEdges:
         np.cumsum(np.bincount(v[keep], minlength=n), out=self.ptr[1:])
         self.pred = u[keep]
         self.count = np.bincount(u[keep], minlength=n)
+        self.count[base.roots] = np.iinfo(np.int64).max     # a goal node's cost is its own
         child = np.flatnonzero(base.next_to_goal >= 0)
         order = np.argsort(base.next_to_goal[child], kind="stable")
         self.child_ptr = np.zeros(n + 1, np.int64)
@@ -418,8 +448,12 @@ def _depth_first(tree: PolicyTree) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     n = len(tree.next_to_goal)
     child = np.flatnonzero(tree.next_to_goal >= 0)
     parent = tree.next_to_goal[child]
-    children = csr_matrix((np.ones(child.size), (parent, child)), shape=(n, n))
-    order = depth_first_order(children, tree.goal, directed=True, return_predecessors=False)
+    roots = tree.roots[np.isfinite(tree.cost_to_goal[tree.roots])]
+    # the roots hang under a virtual node n, so the forest is one depth-first order
+    children = csr_matrix((np.ones(child.size + roots.size),
+                           (np.concatenate([parent, np.full(roots.size, n)]),
+                            np.concatenate([child, roots]))), shape=(n + 1, n + 1))
+    order = depth_first_order(children, n, directed=True, return_predecessors=False)[1:]
     position = np.full(n, -1, np.int64)
     position[order] = np.arange(order.size)
     depth = _depths(tree.next_to_goal)
@@ -427,7 +461,7 @@ def _depth_first(tree: PolicyTree) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     by_depth = order[np.argsort(-depth[order], kind="stable")]
     levels = np.flatnonzero(np.diff(depth[by_depth])) + 1
     for group in np.split(by_depth, levels):
-        group = group[group != tree.goal]
+        group = group[tree.next_to_goal[group] >= 0]
         if group.size:
             np.maximum.at(end, tree.next_to_goal[group], end[group])
     size = np.where(position >= 0, end - position + 1, 0)

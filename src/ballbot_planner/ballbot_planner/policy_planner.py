@@ -142,12 +142,14 @@ class PolicyPlanner:
         the tree for the current obstacles. GoalError says why a goal is refused."""
         return self.set_goal_node(goal_node(self.library, goal, valid=self.valid))
 
-    def set_goal_node(self, node: int) -> PolicyTree:
-        """The trees for goal node ``node`` (chosen by the caller, e.g. the navigator's
-        nearest valid rest node): the base tree and the tree for the current obstacles."""
-        if not self.valid[node]:
-            raise GoalError("goal_invalid", f"goal node {node} is invalid (an obstacle covers it)")
-        base = build_tree(self.graph, int(node), cost=self.cost)
+    def set_goal_node(self, node, root_cost=None) -> PolicyTree:
+        """The trees for goal node(s) ``node`` (chosen by the caller, e.g. the navigator's
+        nearest valid rest node in each copy of the lattice, entered at ``root_cost``):
+        the base tree and the tree for the current obstacles."""
+        nodes = np.atleast_1d(np.asarray(node, np.int64))
+        if not self.valid[nodes].any():
+            raise GoalError("goal_invalid", f"goal node {int(nodes[0])} is invalid (an obstacle covers it)")
+        base = build_tree(self.graph, nodes, cost=self.cost, root_cost=root_cost)
         replanner = Replanner(self.graph, base, self.repair)
         replanner.update(self.valid)
         self.replanners = [replanner]

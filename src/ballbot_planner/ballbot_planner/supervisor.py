@@ -166,8 +166,9 @@ class _Goal:
     kind: str                           # "point" | "surveillance"
     poses: np.ndarray                   # (K, 3) x, y, yaw
     states: np.ndarray                  # (K, 4) goal states of the trees
-    goal_node: int = -1                 # point: the rest node the tree leads to
-    connect: object = None              # point: the ConnectingMotion onto the exact goal
+    #: point goals: the rest nodes the tree leads to (one per copy of the lattice) and the
+    #: ConnectingMotion from each onto the exact goal (None: it is the goal)
+    connects: dict = None
 
 
 class Supervisor:
@@ -218,9 +219,10 @@ class Supervisor:
             raise GoalError("not_finite", f"goal ({x}, {y}, yaw {yaw}) has a value that is NaN or infinite")
         check_goal_state(self.library, pose[:2])
         self._check_dynamic_clearance(pose[:2])
-        node, motion = self._goal_node_for(pose[:2])
+        connects = self._goal_nodes_for(pose[:2])
+        nodes = np.array(list(connects), np.int64)
         saved = (self.planner.replanners, self.planner.surveillance)
-        tree = self.planner.set_goal_node(node)
+        tree = self.planner.set_goal_node(nodes, [self._connect_cost(connects[n]) for n in nodes])
         if not self._reachable(tree, 0):
             self.planner.replanners, self.planner.surveillance = saved
             raise GoalError("unreachable", f"no sequence of policies leads from the robot at "
@@ -228,12 +230,15 @@ class Supervisor:
                                            f"({x:.3f}, {y:.3f}) m")
         self._goal_ids += 1
         self.goal = _Goal(self._goal_ids, "point", pose[None, :],
-                          np.array([[pose[0], pose[1], 0.0, 0.0]]), node, motion)
+                          np.array([[pose[0], pose[1], 0.0, 0.0]]), connects)
+        node = int(nodes[0])
         ox, oy = self.library.origin[node]
-        self._new_goal(t_ns, f"goal ({x:.3f}, {y:.3f}) m: goal node {node} "
-                             f"({self.library.placement(node).policy.name} at ({ox:.3f}, {oy:.3f}) m)"
-                             + (f", then a {motion.duration:.2f} s connecting motion onto the goal"
-                                if motion is not None else ""))
+        motion = connects[node]
+        self._new_goal(t_ns, f"goal ({x:.3f}, {y:.3f}) m: {len(nodes)} goal node(s), the nearest "
+                             f"{node} ({self.library.placement(node).policy.name} at "
+                             f"({ox:.3f}, {oy:.3f}) m"
+                             + (f", then a {motion.duration:.2f} s connecting motion onto the goal)"
+                                if motion is not None else ")"))
 
     def set_surveillance(self, t_ns: int, poses) -> None:
         """Cyclic goals (K, 3) x, y, heading of travel, passed at ``surveillance.speed``
@@ -302,24 +307,39 @@ class Supervisor:
             self.plan, self.sent = [], None
             self.state, self.detail = "planning", "waiting for mode navigate"
 
-    def _goal_node_for(self, xy) -> tuple[int, object]:
-        """(rest node, connecting motion onto ``xy`` or None): the nearest valid rest
-        node within goal.connect_radius whose motion to the goal is clear."""
+    def _goal_nodes_for(self, xy) -> dict:
+        """{rest node: connecting motion onto ``xy`` (None: it is the goal)}: in each copy
+        of the lattice (a halved spacing has several), the nearest valid rest node within
+        goal.connect_radius whose motion to the goal is clear; nearest first."""
         c = self.config
         valid = self.planner.valid[self._rest_nodes]
         dist = np.linalg.norm(self._rest_xy - xy, axis=1)
-        order = np.argsort(dist)
+        order = np.argsort(dist, kind="stable")
         order = order[valid[order] & (dist[order] <= c.goal_connect_radius)]
-        for i in order[:self.connector.config.candidates]:
+        out, done = {}, set()
+        for i in order:
             node = int(self._rest_nodes[i])
-            if dist[i] <= c.exact_goal_tolerance:
-                return node, None
-            motion = self.connector.plan("connect_goal", self._rest_xy[i], xy)
-            if self._motion_clear(motion):
-                return node, motion
-        raise GoalError("not_covered", f"no valid rest policy within {c.goal_connect_radius:.2f} m "
-                                       f"of the goal ({xy[0]:.3f}, {xy[1]:.3f}) m can reach it "
-                                       "(near walls or obstacles the policies' domains do not fit)")
+            block = int(self.library.block[node])
+            if block in done:
+                continue
+            motion = None if dist[i] <= c.exact_goal_tolerance else \
+                self.connector.plan("connect_goal", self._rest_xy[i], xy)
+            if motion is None or self._motion_clear(motion):
+                out[node] = motion
+                done.add(block)
+        if not out:
+            raise GoalError("not_covered", f"no valid rest policy within {c.goal_connect_radius:.2f} m "
+                                           f"of the goal ({xy[0]:.3f}, {xy[1]:.3f}) m can reach it "
+                                           "(near walls or obstacles the policies' domains do not fit)")
+        return out
+
+    def _connect_cost(self, motion) -> float:
+        """A connecting motion's cost in the tree's unit (0 for none)."""
+        if motion is None:
+            return 0.0
+        if self.planner.cost == "time":
+            return motion.duration
+        return float(np.sum(np.linalg.norm(np.diff(motion.position, axis=0), axis=1)))
 
     def _reachable(self, tree, leg: int) -> bool:
         if self.state == "executing" and self.plan:
@@ -371,9 +391,6 @@ class Supervisor:
                 self._log("blocked", f"an obstacle invalidates the running {seg.label.primitive}")
                 self._leave(out, "domain_exit", "the running motion is blocked by a new obstacle")
                 return out
-            if self.goal.kind == "point" and self.goal.connect is not None \
-                    and not self._motion_clear(self.goal.connect):
-                raise _Fail("a new obstacle blocks the connecting motion onto the goal")
             before = [s.label for s in self.plan[self.active + 1:self.sent_last + 1]]
             self._truncate_after_active()
             self._extend(self.now + int(self.config.horizon * NS))
@@ -589,7 +606,7 @@ class Supervisor:
         g = self.goal
         seg = policy_segment(self.library, node, self.planner.graph.cost[self.planner.cost][node])
         seg.leg, seg.goal_id = leg, g.id
-        seg.terminal = g.kind == "point" and node == g.goal_node and g.connect is None
+        seg.terminal = g.kind == "point" and node in g.connects and g.connects[node] is None
         return seg
 
     def _truncate_after_active(self) -> None:
@@ -630,10 +647,11 @@ class Supervisor:
         if g.kind == "surveillance":
             if node == self.planner.surveillance.goal_nodes[leg]:
                 leg = (leg + 1) % len(g.poses)
-        elif node == g.goal_node:
-            if g.connect is None or seg.terminal:
-                return None
-            nxt = connect_segment(g.connect, g.connect.duration)
+        elif node in g.connects:
+            motion = g.connects[node]
+            if motion is None or seg.terminal or not self._motion_clear(motion):
+                return None                 # (a new obstacle on the way onto the goal: re-enter)
+            nxt = connect_segment(motion, self._connect_cost(motion))
             nxt.goal_id, nxt.terminal = g.id, True
             return nxt
         nxt = int(self._tree(leg).next_to_goal[node])
@@ -667,7 +685,7 @@ class Supervisor:
             motion = self.connector.plan("connect_start", p, self._rest_start_xy[i])
             if not self._motion_clear(motion):
                 continue
-            seg = connect_segment(motion, move[np.flatnonzero(idx == i)[0]])
+            seg = connect_segment(motion, self._connect_cost(motion))
             seg.meta["target"] = int(nodes[i])
             seg.leg, seg.goal_id = leg, self.goal.id
             if announce:
@@ -734,8 +752,6 @@ class Supervisor:
                 cost = left + float(self._tree(seg.leg).cost_to_goal[seg.meta["target"]])
             else:
                 cost = left
-            if g.kind == "point" and g.connect is not None and seg.kind != "connect_goal":
-                cost += g.connect.duration
         elif self.state == "succeeded":
             cost = 0.0
         dist = math.hypot(self.z[0] - goal[0], self.z[1] - goal[1]) if goal else math.nan

@@ -67,8 +67,10 @@ def bellman_ford(graph, goal: int, valid: np.ndarray, cost: str) -> np.ndarray:
 def assert_consistent_tree(graph, tree):
     """next_to_goal is a valid edge and costs add up along it for every reachable node."""
     reach = np.flatnonzero(np.isfinite(tree.cost_to_goal))
-    assert tree.cost_to_goal[tree.goal] == 0.0 and tree.next_to_goal[tree.goal] == -1
-    others = reach[reach != tree.goal]
+    live = tree.roots[tree.valid[tree.roots]]
+    assert np.array_equal(tree.cost_to_goal[live], tree.root_cost[tree.valid[tree.roots]])
+    assert np.all(tree.next_to_goal[tree.roots] == -1)
+    others = reach[~np.isin(reach, tree.roots)]
     nxt = tree.next_to_goal[others]
     assert np.all(nxt >= 0) and tree.valid[others].all() and tree.valid[nxt].all()
     for i, j in zip(others, nxt):

@@ -231,6 +231,62 @@ def test_repaired_tree_equals_a_tree_from_scratch_on_200_random_maps():
     assert checked >= 3 * 190
 
 
+def _multi_source_costs(graph, roots, root_cost, valid, cost):
+    """Cost to the nearest root by relaxing every edge until nothing changes."""
+    n = graph.size
+    w = graph.cost[cost]
+    dist = np.full(n, np.inf)
+    live = valid[roots]
+    dist[roots[live]] = root_cost[live]
+    src = np.repeat(np.arange(n), np.diff(graph.succ_ptr))
+    dst = graph.succ.astype(np.int64)
+    ok = valid[src] & valid[dst]
+    src, dst = src[ok], dst[ok]
+    for _ in range(n):
+        cand = np.full(n, np.inf)
+        np.minimum.at(cand, src, w[src] + dist[dst])
+        new = np.minimum(dist, cand)
+        if np.array_equal(new, dist):
+            return dist
+        dist = new
+    raise AssertionError("no fixed point")
+
+
+def test_trees_with_several_goal_nodes_and_their_repairs_are_optimal():
+    """A goal reached at one rest node per copy of a halved lattice, each entered at its
+    own cost: trees and both repairs equal the multi-source optimum, also when obstacles
+    invalidate some of the goal nodes."""
+    rng = np.random.default_rng(5)
+    checked = 0
+    for seed in range(12):
+        lib = instantiate(small_palette(), random_room(seed), config(), spacing=0.25)
+        rest = np.flatnonzero(lib.kind() == "rest")
+        roots = np.array([int(rng.choice(rest[lib.block[rest] == b])) for b in range(len(lib.blocks))
+                          if (lib.block[rest] == b).any()])
+        if roots.size < 2:
+            continue
+        graph = build_graph(lib)
+        root_cost = rng.uniform(0.0, 2.0, roots.size)
+        base = build_tree(graph, roots, cost="time", root_cost=root_cost)
+        everywhere = np.ones(lib.size, bool)
+        np.testing.assert_allclose(base.cost_to_goal, _multi_source_costs(
+            graph, roots, root_cost, everywhere, "time"), rtol=1e-12, atol=1e-12)
+        assert_consistent_tree(graph, base)
+        assert set(np.unique(lib.block[np.isfinite(base.cost_to_goal)])) == set(lib.block[roots])
+        replanners = [Replanner(graph, base, m) for m in Replanner.METHODS]
+        for _ in range(3):
+            valid = np.ones(lib.size, bool)
+            valid[lib.nodes_covering(_random_obstacle_cells(lib, rng, 3))] = False
+            valid[roots[0]] = True                  # at least one goal node stays
+            want = _multi_source_costs(graph, roots, root_cost, valid, "time")
+            for replanner in replanners:
+                tree = replanner.update(valid).tree
+                np.testing.assert_allclose(tree.cost_to_goal, want, rtol=1e-12, atol=1e-12)
+                assert_consistent_tree(graph, tree)
+            checked += 1
+    assert checked >= 24
+
+
 def test_repair_with_nothing_invalid_is_the_base_tree(lab):
     lib, graph = lab
     base = build_tree(graph, goal_node(lib, (2.0, 2.0)))
