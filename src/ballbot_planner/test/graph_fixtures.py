@@ -42,13 +42,17 @@ def find_node(library, policy_name: str, xy, quarter_turns: int) -> int:
     return int(hit[0]) if hit.size else -1
 
 
-def bellman_ford(graph, goal: int, valid: np.ndarray, cost: str) -> np.ndarray:
+def bellman_ford(graph, goal, valid: np.ndarray, cost: str, root_cost=None) -> np.ndarray:
     """Cost to goal by relaxing every edge until nothing changes: the definition of the
-    optimum over all walks through valid nodes, independent of any Dijkstra."""
+    optimum over all walks through valid nodes, independent of any Dijkstra. ``goal``
+    may be several nodes, each entered at ``root_cost`` (default 0)."""
     n = graph.size
     w = graph.cost[cost]
+    roots = np.atleast_1d(np.asarray(goal, np.int64))
+    rc = np.zeros(roots.size) if root_cost is None else np.asarray(root_cost, float)
+    live = valid[roots] if roots.size > 1 else np.ones(1, bool)
     dist = np.full(n, np.inf)
-    dist[goal] = 0.0
+    dist[roots[live]] = rc[live]
     src = np.repeat(np.arange(n), np.diff(graph.succ_ptr))
     dst = graph.succ.astype(np.int64)
     ok = valid[src] & valid[dst]
@@ -57,7 +61,7 @@ def bellman_ford(graph, goal: int, valid: np.ndarray, cost: str) -> np.ndarray:
         cand = np.full(n, np.inf)
         np.minimum.at(cand, src, w[src] + dist[dst])
         new = np.minimum(dist, cand)
-        new[goal] = 0.0
+        new[roots[live]] = rc[live]
         if np.array_equal(new, dist):
             return dist
         dist = new

@@ -231,27 +231,6 @@ def test_repaired_tree_equals_a_tree_from_scratch_on_200_random_maps():
     assert checked >= 3 * 190
 
 
-def _multi_source_costs(graph, roots, root_cost, valid, cost):
-    """Cost to the nearest root by relaxing every edge until nothing changes."""
-    n = graph.size
-    w = graph.cost[cost]
-    dist = np.full(n, np.inf)
-    live = valid[roots]
-    dist[roots[live]] = root_cost[live]
-    src = np.repeat(np.arange(n), np.diff(graph.succ_ptr))
-    dst = graph.succ.astype(np.int64)
-    ok = valid[src] & valid[dst]
-    src, dst = src[ok], dst[ok]
-    for _ in range(n):
-        cand = np.full(n, np.inf)
-        np.minimum.at(cand, src, w[src] + dist[dst])
-        new = np.minimum(dist, cand)
-        if np.array_equal(new, dist):
-            return dist
-        dist = new
-    raise AssertionError("no fixed point")
-
-
 def test_trees_with_several_goal_nodes_and_their_repairs_are_optimal():
     """A goal reached at one rest node per copy of a halved lattice, each entered at its
     own cost: trees and both repairs equal the multi-source optimum, also when obstacles
@@ -269,8 +248,8 @@ def test_trees_with_several_goal_nodes_and_their_repairs_are_optimal():
         root_cost = rng.uniform(0.0, 2.0, roots.size)
         base = build_tree(graph, roots, cost="time", root_cost=root_cost)
         everywhere = np.ones(lib.size, bool)
-        np.testing.assert_allclose(base.cost_to_goal, _multi_source_costs(
-            graph, roots, root_cost, everywhere, "time"), rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(base.cost_to_goal, bellman_ford(
+            graph, roots, everywhere, "time", root_cost), rtol=1e-12, atol=1e-12)
         assert_consistent_tree(graph, base)
         assert set(np.unique(lib.block[np.isfinite(base.cost_to_goal)])) == set(lib.block[roots])
         replanners = [Replanner(graph, base, m) for m in Replanner.METHODS]
@@ -278,7 +257,7 @@ def test_trees_with_several_goal_nodes_and_their_repairs_are_optimal():
             valid = np.ones(lib.size, bool)
             valid[lib.nodes_covering(_random_obstacle_cells(lib, rng, 3))] = False
             valid[roots[0]] = True                  # at least one goal node stays
-            want = _multi_source_costs(graph, roots, root_cost, valid, "time")
+            want = bellman_ford(graph, roots, valid, "time", root_cost)
             for replanner in replanners:
                 tree = replanner.update(valid).tree
                 np.testing.assert_allclose(tree.cost_to_goal, want, rtol=1e-12, atol=1e-12)
