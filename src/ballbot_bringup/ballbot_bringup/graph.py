@@ -143,7 +143,8 @@ def _graph(model: str, arms: bool, options: dict[str, Any]) -> list[NodeSpec]:
     nodes += [NodeSpec("ballbot_hw_sim", "map_server", {"map": options["map"]}),
               NodeSpec("ballbot_planner", "shape_planner", {}),
               NodeSpec("ballbot_localization", "frame_publisher", {"model": model}),
-              NodeSpec("ballbot_localization", "localizer", _initial_pose())]
+              NodeSpec("ballbot_localization", "localizer", _initial_pose()),
+              NodeSpec("ballbot_planner", "navigator", {})]
     return nodes
 
 

@@ -42,20 +42,23 @@ def graph_run_processes(rate: float = 200.0, lockstep: bool = True,
                         model: str = "ballbot_3d", legs_down: bool = False,
                         arms: bool = False, seed: int = 0, hw_params: dict | None = None,
                         node_params: dict | None = None, compose: str = "all",
-                        planner: bool = False, record_states: bool = False
+                        planner: bool = False, record_states: bool = False,
+                        extra_nodes: tuple[str, ...] = (), map_name: str = "lab"
                         ) -> list[tuple[str, list[str]]]:
     """(process name, argv) of the processes a :class:`GraphRun` starts, in start order
     (hw_sim last when it has its own process: it starts time once the others are up).
     ``hw_params``: hw_sim overrides; ``node_params``: {executable: overrides}, typed
     like the launcher's (undeclared ones are refused). ``record_states``: tick 0 waits
-    for the observer's ground-truth subscription."""
+    for the observer's ground-truth subscription. ``extra_nodes``: more nodes of the
+    description (e.g. the navigation nodes); ``map_name``: the map option."""
     description = "sim_arms" if arms else "sim"
     specs, options = graph.describe(description, {
         "rate": repr(float(rate)), "lockstep": "true" if lockstep else "false",
-        "legs_down": "true" if legs_down else "false", "compose": str(compose)})
+        "legs_down": "true" if legs_down else "false", "compose": str(compose),
+        "map": map_name})
     node_params = node_params or {}
     wanted = {"hw_sim", *CONTROLLERS, *(["arm_controller"] if arms else []),
-              *(["shape_planner"] if planner else [])}
+              *(["shape_planner"] if planner else []), *extra_nodes}
     chosen = []
     for spec in specs:
         if spec.name not in wanted:
@@ -118,7 +121,8 @@ class GraphRun:
                  legs_down: bool = False, arms: bool = False, seed: int = 0,
                  hw_params: dict | None = None, node_params: dict | None = None,
                  log_dir: Path | None = None, echo=None, compose: str = "all",
-                 planner: bool = False, record_states: bool = True):
+                 planner: bool = False, record_states: bool = True,
+                 extra_nodes: tuple[str, ...] = (), map_name: str = "lab"):
         import rclpy
         from ballbot_common.executor import make_executor
 
@@ -127,7 +131,7 @@ class GraphRun:
         # the command lines first: a bad override fails before anything starts
         processes = graph_run_processes(rate, lockstep, model, legs_down, arms, seed,
                                         hw_params, node_params, compose, planner,
-                                        record_states)
+                                        record_states, extra_nodes, map_name)
         self.rate = float(rate)
         self.group = ProcessGroup(log_dir=log_dir, echo=echo)
         self.context = rclpy.Context()

@@ -157,9 +157,11 @@ def _declared(node, name: str) -> dict:
     services = sorted({(_relative(node.resolve_service_name(s.srv_name), name), _type(s.srv_type))
                        for s in node.services
                        if s.srv_name.rsplit("/", 1)[-1] not in param_services})
-    actions = sorted({(_relative(node.resolve_service_name(a._action_name), name),
-                       _type(a._action_type))
-                      for a in node.waitables if hasattr(a, "_action_type")})
+    from rclpy.action.graph import get_action_server_names_and_types_by_node
+    actions = sorted({(_relative(action, name), kind)
+                      for action, kinds in get_action_server_names_and_types_by_node(
+                          node, node.get_name(), node.get_namespace())
+                      for kind in kinds})
     params = []
     names = sorted(node._parameters)
     for pname, descriptor in zip(names, node.describe_parameters(names)):

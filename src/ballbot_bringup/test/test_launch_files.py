@@ -100,7 +100,7 @@ def test_the_default_layout_runs_hw_sim_and_the_controllers_in_one_container(fak
     for c in hosted[1:]:
         assert overrides[c]["ros__parameters"]["control_rate"] == 500.0
     others = [n.kwargs.get("executable") for n in nodes if n is not hosts[0] and "executable" in n.kwargs]
-    assert others == ["map_server", "shape_planner", "frame_publisher", "localizer"]
+    assert others == ["map_server", "shape_planner", "frame_publisher", "localizer", "navigator"]
 
 
 def test_compose_true_hosts_only_the_controllers(fake_launch):
@@ -123,7 +123,7 @@ def test_processes_group_hosted_nodes_where_the_first_one_is():
     procs = graph.processes(specs)
     names = [name for name, _ in procs]
     assert names == ["hw_sim", graph.CONTAINER[1], "map_server", "shape_planner", "frame_publisher",
-                     "localizer"]
+                     "localizer", "navigator"]
     hosted = dict(procs)[graph.CONTAINER[1]]
     assert [s.executable for s in hosted] == [*graph.CONTROLLERS, "arm_controller"]
     plain, _ = graph.describe("sim_arms", {"compose": "false"})

@@ -149,7 +149,12 @@ class PolicyPlanner:
         nodes = np.atleast_1d(np.asarray(node, np.int64))
         if not self.valid[nodes].any():
             raise GoalError("goal_invalid", f"goal node {int(nodes[0])} is invalid (an obstacle covers it)")
-        base = build_tree(self.graph, nodes, cost=self.cost, root_cost=root_cost)
+        costs = np.zeros(nodes.size) if root_cost is None else np.asarray(root_cost, float)
+        if self.surveillance is None and len(self.replanners) == 1:
+            base = self.replanners[0].base          # the same goal again: the same trees
+            if np.array_equal(base.roots, nodes) and np.array_equal(base.root_cost, costs):
+                return self.replanners[0].tree
+        base = build_tree(self.graph, nodes, cost=self.cost, root_cost=costs)
         replanner = Replanner(self.graph, base, self.repair)
         replanner.update(self.valid)
         self.replanners = [replanner]

@@ -63,7 +63,7 @@ primitives:
 # s (S = D(0)) to goal_scale (G = D(t_f)); D'(t) = {e : e^T U' e <= rho(t)^2}, U' = U
 # stretched by the outer factors (domains module doc).
 domains:
-  position_radius: 0.2    # m, half-width of U in x and y
+  position_radius: 0.16   # m, half-width of U in x and y (D' = 1.6 x this: the lab map's 0.5 m clearances around its lattice points hold D' plus the footprint)
   velocity_radius: 0.25   # m/s, half-width of U in x' and y'
   correlation: 0.0        # position-velocity correlation of U per axis, in (-1, 1)
   start_scale: 1.0        # s before any shrinking

@@ -1,4 +1,4 @@
-"""Node ``navigator``: motion-policy navigation to goals given on topics or as actions.
+"""navigator: motion-policy navigation to goals given on topics or as actions.
 
 Thin: the hybrid supervisor and the connecting motions are ``ballbot_planner.supervisor``
 (ROS-free), the library, graph, trees and laser grid ``ballbot_planner.policy_planner``.
