@@ -18,9 +18,12 @@ def test_demo_end_to_end(tmp_path):
     summary = json.loads((out / "summary.json").read_text())
     assert "FAILED" not in (out / "summary.txt").read_text()
     # the product did what the demo claims, on physics that could have gone wrong
-    assert summary["push"]["recovered"]
-    assert summary["final_error_out_m"] < 0.05 and summary["final_error_back_m"] < 0.05
+    assert summary["final_error_m"] < 0.1
     assert 1.0 < summary["peak_lean_deg"] < 15.0
+    assert len(summary["policies"]) >= 3 and summary["plan"]["length_m"] > 2.0
+    nav = summary["navigator"]
+    assert int(nav["replans"]) >= 1                     # the dropped obstacle was seen
+    assert int(nav["graceful_switches"]) >= 2 and float(nav["max_jump_acceleration"]) < 1e-6
     modes = [t["mode"] for t in summary["transitions"]]
     for expected in ("rest", "standing_up", "balance", "navigate", "sitting_down"):
         assert expected in modes

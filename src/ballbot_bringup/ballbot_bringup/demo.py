@@ -2,11 +2,13 @@
 
 Launches the full ``sim`` graph (lockstep, recording every topic), then as a user
 would: waits for the robot at rest on its legs, stands it up (``set_mode balance``),
-switches to ``navigate`` and asks ``shape_planner/plan`` for a shape-planned motion of
-1.414 m in 4 s (published to ``outer_loop``), pushes it on the way (about 50 N for
-0.2 s), lets it recover, plans the way back, and sits it down (``set_mode rest``).
-Then it stops the graph (the bag closes), writes the plots and a one-screen summary to
-``out/demo/`` and exits non-zero naming the stage that failed.
+waits for the navigator's policy library, and sends a goal on ``goal_pose`` across the
+lab around its two obstacles. On the way the robot is pushed (50 N for 0.2 s across its
+path) and an obstacle is dropped on its planned route (``hw_sim/set_obstacles``): the
+laser sees it, the navigator repairs its tree and goes round. When the navigator reports
+the goal reached it sits the robot down (``set_mode rest``). Then it stops the graph
+(the bag closes), writes the plots and a one-screen summary to ``out/demo/`` (the plan,
+the policy switches, the replans) and exits non-zero naming the stage that failed.
 """
 
 from __future__ import annotations
@@ -46,10 +48,14 @@ class DemoClient:
         import rclpy
         from ballbot_common.executor import make_executor
         from rclpy.parameter import Parameter
-        from rclpy.qos import QoSProfile, ReliabilityPolicy
+        from diagnostic_msgs.msg import DiagnosticArray
+        from geometry_msgs.msg import PoseStamped
+        from nav_msgs.msg import Path
+        from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
-        from ballbot_msgs.msg import BallbotState
-        from ballbot_msgs.srv import ApplyDisturbance, PlanShapeTrajectory, SetMode
+        from ballbot_msgs.msg import BallbotState, NavigatorStatus
+        from ballbot_msgs.srv import ApplyDisturbance, SetMode, SetObstacles
+        self.PoseStamped = PoseStamped
 
         self.context = rclpy.Context()
         rclpy.init(context=self.context)
@@ -65,9 +71,18 @@ class DemoClient:
         self.node.create_subscription(BallbotState, "ballbot_state", self._on_state, qos)
         self.node.create_subscription(BallbotState, "ground_truth/state", self._on_truth, qos)
         self.set_mode_client = self.node.create_client(SetMode, "set_mode")
-        self.plan_client = self.node.create_client(PlanShapeTrajectory, "shape_planner/plan")
         self.push_client = self.node.create_client(ApplyDisturbance, "hw_sim/apply_disturbance")
-        self.SetMode, self.Plan, self.Push = SetMode, PlanShapeTrajectory, ApplyDisturbance
+        self.obstacle_client = self.node.create_client(SetObstacles, "hw_sim/set_obstacles")
+        self.SetMode, self.Push, self.SetObstacles = SetMode, ApplyDisturbance, SetObstacles
+        self.statuses: list = []                 # (sim s, NavigatorStatus)
+        self.plans: list = []                    # (sim s, (M, 2) plan)
+        self.navigator: dict = {}                # latest navigator diagnostics
+        self.node.create_subscription(NavigatorStatus, "navigator/status", self._on_status, qos)
+        self.node.create_subscription(Path, "plan", self._on_plan, QoSProfile(
+            depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL))
+        self.node.create_subscription(DiagnosticArray, "diagnostics", self._on_diagnostics, qos)
+        self.goal_pub = self.node.create_publisher(PoseStamped, "goal_pose", QoSProfile(
+            depth=1, reliability=ReliabilityPolicy.RELIABLE))
         self._thread = threading.Thread(target=self._spin, daemon=True)
         self._thread.start()
 
@@ -90,6 +105,21 @@ class DemoClient:
             self.trace.t.append(_sec(msg.header.stamp))
             self.trace.xy.append((msg.x, msg.y))
             self.trace.lean.append(math.hypot(msg.roll, msg.pitch))
+
+    def _on_status(self, msg) -> None:
+        with self.lock:
+            self.statuses.append((_sec(msg.header.stamp), msg))
+
+    def _on_plan(self, msg) -> None:
+        pts = np.array([(p.pose.position.x, p.pose.position.y) for p in msg.poses]).reshape(-1, 2)
+        with self.lock:
+            self.plans.append((_sec(msg.header.stamp), pts))
+
+    def _on_diagnostics(self, msg) -> None:
+        for st in msg.status:
+            if st.name == "navigator":
+                with self.lock:
+                    self.navigator = {kv.key: kv.value for kv in st.values}
 
     def now(self) -> float:
         """Sim time, s (from the latest state stamp: exact under lockstep)."""
@@ -126,18 +156,26 @@ class DemoClient:
         if not res.success:
             raise StageFailed(stage, f"set_mode {mode} refused: {res.message}")
 
-    def plan_motion(self, dx: float, dy: float, duration: float, stage: str):
-        """Shape-plan a rest-to-rest nonic from the estimated position; publish it."""
+    def send_goal(self, x: float, y: float, stage: str) -> int:
+        """Publish a goal on goal_pose once the navigator listens: the statuses seen before."""
+        self.wait(lambda: self.goal_pub.get_subscription_count() > 0, 30.0, stage,
+                  "nobody subscribes to goal_pose (is the navigator running?)")
+        msg = self.PoseStamped()
+        msg.header.frame_id = "map"
+        msg.pose.position.x, msg.pose.position.y = float(x), float(y)
+        msg.pose.orientation.w = 1.0
         with self.lock:
-            x0, y0 = self.state.x, self.state.y
-        req = self.Plan.Request(model="ballbot_3d", trajectory_type=self.Plan.Request.TYPE_NONIC,
-                                waypoint_times=[0.0, duration],
-                                waypoints=[x0, y0, x0 + dx, y0 + dy], sample_period=0.01,
-                                optimize=True, publish=True, frame_id="odom")
-        res = self.call(self.plan_client, req, stage)
+            seen = len(self.statuses)
+        self.goal_pub.publish(msg)
+        return seen
+
+    def drop_obstacle(self, x: float, y: float, radius: float, stage: str) -> None:
+        from ballbot_msgs.msg import DynamicObstacle
+        req = self.SetObstacles.Request(obstacles=[DynamicObstacle(
+            id="dropped", shape=DynamicObstacle.CIRCLE, x=float(x), y=float(y), radius=float(radius))])
+        res = self.call(self.obstacle_client, req, stage)
         if not res.success:
-            raise StageFailed(stage, f"planner: {res.message}")
-        return res
+            raise StageFailed(stage, f"set_obstacles refused: {res.message}")
 
     def push(self, fx: float, fy: float, duration: float, stage: str) -> None:
         res = self.call(self.push_client, self.Push.Request(force_x=fx, force_y=fy,
@@ -153,6 +191,13 @@ class DemoClient:
 
 def _sec(stamp) -> float:
     return stamp.sec + 1e-9 * stamp.nanosec
+
+
+#: the goal: across the lab from the start (0.5, 0.5), round its two obstacles
+GOAL = (3.0, 2.5)
+PUSH = (0.0, 50.0, 0.2)              # N, N, s: a shove across the first leg
+OBSTACLE_RADIUS = 0.12               # m, the obstacle dropped on the route
+OBSTACLE_AHEAD = 1.1                 # m along the plan ahead of the robot
 
 
 def run_demo(out_dir: Path, summary: dict, echo=None) -> dict:
@@ -187,35 +232,44 @@ def run_demo(out_dir: Path, summary: dict, echo=None) -> dict:
         client.wait(lambda: client.state is not None and client.truth is not None
                     and client.state.mode == "rest", 90.0, name,
                     "no ballbot_state in mode rest (or no ground_truth/state)")
-        with client.lock:
-            start_truth = (client.truth.x, client.truth.y)
 
         name = stage("stand up and balance")
         client.set_mode("balance", name)
         client.wait(lambda: client.state.mode == "balance", 120.0, name,
                     "the robot did not reach mode balance")
-        client.sleep_sim(1.0, name)
 
-        name = stage("shape-planned motion 1.414 m in 4 s, pushed on the way")
-        client.set_mode("navigate", name)
-        out_plan = client.plan_motion(1.0, 1.0, 4.0, name)
+        name = stage("navigator ready")
+        client.wait(lambda: "instances" in client.navigator, 120.0, name,
+                    "the navigator built no policy library (see its diagnostics)")
+
+        name = stage(f"goal {GOAL} on goal_pose: pushed, an obstacle dropped on the route")
+        seen = client.send_goal(*GOAL, name)
+        mine = lambda m: math.dist((m.goal.pose.position.x, m.goal.pose.position.y), GOAL) < 1e-6
+        client.wait(lambda: any(mine(m) and m.state == "executing" for _, m in client.statuses[seen:]),
+                    60.0, name, "the navigator did not start executing the goal")
         t_start = client.now()
-        client.sleep_sim(2.0, name)
-        client.push(35.36, -35.36, 0.2, name)   # 50 N across the direction of travel
+        client.sleep_sim(2.5, name)
+        client.push(*PUSH, name)
         t_push = client.now()
-        client.sleep_sim(2.0 + 4.0, name)       # end of the motion + settling
+        client.sleep_sim(1.5, name)
         with client.lock:
+            plan = client.plans[-1][1] if client.plans else np.zeros((0, 2))
+            here = (client.truth.x, client.truth.y)
+        drop = _point_ahead(plan, here, OBSTACLE_AHEAD)
+        if drop is None:
+            raise StageFailed(name, "no plan to drop an obstacle on")
+        client.drop_obstacle(*drop, OBSTACLE_RADIUS, name)
+        t_drop = client.now()
+        client.wait(lambda: any(mine(m) and m.state in ("succeeded", "failed")
+                                for _, m in client.statuses[seen:]), 240.0, name,
+                    "the navigator did not reach the goal")
+        with client.lock:
+            final = [m for _, m in client.statuses[seen:] if mine(m) and m.state in ("succeeded", "failed")][0]
             arrived = (client.truth.x, client.truth.y)
-        goal = (start_truth[0] + 1.0, start_truth[1] + 1.0)
-        final_error_out = math.dist(arrived, goal)
-
-        name = stage("shape-planned motion back")
-        client.plan_motion(-1.0, -1.0, 4.0, name)
-        t_back = client.now()
-        client.sleep_sim(4.0 + 3.0, name)
-        with client.lock:
-            back = (client.truth.x, client.truth.y)
-        final_error_back = math.dist(back, start_truth)
+        if final.state != "succeeded":
+            raise StageFailed(name, f"the navigator failed: {final.last_error}")
+        t_arrived = client.now()
+        client.sleep_sim(0.5, name)
 
         name = stage("sit down")
         client.set_mode("rest", name)
@@ -226,30 +280,34 @@ def run_demo(out_dir: Path, summary: dict, echo=None) -> dict:
             trace = client.trace
             t = np.array(trace.t)
             lean = np.degrees(np.array(trace.lean))
-            xy = np.array(trace.xy)
             modes = list(trace.mode_changes)
-        falls = [m for _, m in modes if m == "fallen"]
-        if falls:
+            statuses = [m for _, m in client.statuses[seen:] if mine(m)]
+            plans = [p for tp, p in client.plans if tp >= t_start - 0.5]
+            nav = dict(client.navigator)
+        if [m for _, m in modes if m == "fallen"]:
             raise StageFailed(name, "the robot fell")
-        moving = (t >= t_start) & (t <= t_back + 7.0)
-        after_push = (t >= t_push) & (t <= t_start + 8.0)
-        ref = _reference_in_map(out_plan.reference, start_truth, t_start, t[after_push])
-        push_dev = (float(np.max(np.linalg.norm(xy[after_push] - ref, axis=1)))
-                    if after_push.any() else math.nan)
+        moving = (t >= t_start) & (t <= t_arrived)
         summary.update({
+            "goal": list(GOAL),
+            "final_error_m": math.dist(arrived, GOAL),
             "peak_lean_deg": float(lean[moving].max()) if moving.any() else math.nan,
-            "planned_sse_m2": float(out_plan.sse),
-            "planner_solve_ms": 1000.0 * float(out_plan.solve_time),
-            "final_error_out_m": final_error_out,
-            "final_error_back_m": final_error_back,
-            "push": {"force_n": 50.0, "duration_s": 0.2, "at_sim_s": t_push,
-                     "largest_deviation_from_plan_m": push_dev,
-                     "recovered": bool(final_error_out < 0.05)},
+            "navigation_s": t_arrived - t_start,
+            "push": {"force_n": math.hypot(*PUSH[:2]), "duration_s": PUSH[2], "at_sim_s": t_push},
+            "obstacle": {"x": float(drop[0]), "y": float(drop[1]), "radius_m": OBSTACLE_RADIUS,
+                         "at_sim_s": t_drop},
+            "plan": {"points": int(len(plans[0])) if plans else 0,
+                     "length_m": _length(plans[0]) if plans else math.nan,
+                     "plans_published": len(plans)},
+            "policies": _policy_sequence(statuses),
+            "navigator": {k: nav[k] for k in ("graceful_switches", "domain_exits", "backups",
+                                              "replans", "replan_ms_mean", "replan_ms_max",
+                                              "max_jump_position", "max_jump_velocity",
+                                              "max_jump_acceleration", "instances", "build_s")
+                          if k in nav},
             "transitions": [{"sim_s": round(ts, 3), "mode": m} for ts, m in modes],
         })
-        if not summary["push"]["recovered"]:
-            raise StageFailed("shape-planned motion 1.414 m in 4 s, pushed on the way",
-                              f"ended {final_error_out:.3f} m from the goal")
+        if summary["final_error_m"] > 0.1:
+            raise StageFailed(f"goal {GOAL}", f"ended {summary['final_error_m']:.3f} m from the goal")
     finally:
         if client is not None:
             client.close()
@@ -265,31 +323,52 @@ def run_demo(out_dir: Path, summary: dict, echo=None) -> dict:
     return summary
 
 
-def _reference_in_map(reference, start_map, t0: float, times: np.ndarray) -> np.ndarray:
-    """The planned positions (odom; odom origin = start position) at sim times, map frame."""
-    pts = reference.points
-    if not pts or times.size == 0:
-        return np.zeros((times.size, 2))
-    tr = np.array([p.time_from_start.sec + 1e-9 * p.time_from_start.nanosec for p in pts])
-    px = np.array([p.position[0] for p in pts]) - pts[0].position[0] + start_map[0]
-    py = np.array([p.position[1] for p in pts]) - pts[0].position[1] + start_map[1]
-    rel = times - t0
-    return np.column_stack([np.interp(rel, tr, px), np.interp(rel, tr, py)])
+def _point_ahead(plan: np.ndarray, here, distance: float):
+    """The plan's point ``distance`` m along it past the point nearest ``here``."""
+    if len(plan) < 2:
+        return None
+    k = int(np.argmin(np.linalg.norm(plan - np.asarray(here), axis=1)))
+    rest = plan[k:]
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(rest, axis=0), axis=1))])
+    if s[-1] < 0.5 * distance:
+        return None
+    j = int(np.searchsorted(s, min(distance, 0.6 * s[-1])))
+    return tuple(float(v) for v in rest[min(j, len(rest) - 1)])
+
+
+def _length(path: np.ndarray) -> float:
+    return float(np.sum(np.linalg.norm(np.diff(path, axis=0), axis=1))) if len(path) > 1 else 0.0
+
+
+def _policy_sequence(statuses) -> list[str]:
+    """The motions the navigator ran, in order (consecutive repeats once)."""
+    out = []
+    for m in statuses:
+        name = m.active_policy_id.primitive
+        if name and (not out or out[-1] != name):
+            out.append(name)
+    return out
 
 
 def format_summary(summary: dict) -> str:
-    lines = ["ballbot demo: lab map, sim graph in lockstep", ""]
-    if "peak_lean_deg" in summary:
-        push = summary["push"]
+    lines = ["ballbot demo: lab map, sim graph in lockstep, navigating with motion policies", ""]
+    if "final_error_m" in summary:
+        nav = summary.get("navigator", {})
+        push, obst, plan = summary["push"], summary["obstacle"], summary["plan"]
         lines += [
+            f"  goal {tuple(summary['goal'])} reached in {summary['navigation_s']:.1f} s, "
+            f"{100 * summary['final_error_m']:.1f} cm from it",
             f"  peak body lean while moving   {summary['peak_lean_deg']:7.2f} deg",
-            f"  planner (1.414 m in 4 s)      SSE {summary['planned_sse_m2']:.2e} m^2, "
-            f"{summary['planner_solve_ms']:.1f} ms",
-            f"  final position error, out     {100 * summary['final_error_out_m']:7.2f} cm",
-            f"  final position error, back    {100 * summary['final_error_back_m']:7.2f} cm",
-            f"  push {push['force_n']:.0f} N for {push['duration_s']} s at t={push['at_sim_s']:.2f} s:"
-            f" largest deviation from plan {100 * push['largest_deviation_from_plan_m']:.1f} cm,"
-            f" {'recovered' if push['recovered'] else 'NOT recovered'}",
+            f"  plan {plan['length_m']:.2f} m ({plan['plans_published']} plans published); "
+            f"policies: {' -> '.join(summary['policies'])}",
+            f"  push {push['force_n']:.0f} N for {push['duration_s']} s at t={push['at_sim_s']:.2f} s; "
+            f"domain exits {nav.get('domain_exits', '?')}, backups {nav.get('backups', '?')}",
+            f"  obstacle dropped at ({obst['x']:.2f}, {obst['y']:.2f}) m at t={obst['at_sim_s']:.2f} s; "
+            f"replans {nav.get('replans', '?')} (mean {nav.get('replan_ms_mean', '?')} ms, "
+            f"max {nav.get('replan_ms_max', '?')} ms)",
+            f"  graceful switches {nav.get('graceful_switches', '?')}, largest reference jump "
+            f"{nav.get('max_jump_position', '?')} m, {nav.get('max_jump_velocity', '?')} m/s, "
+            f"{nav.get('max_jump_acceleration', '?')} m/s^2",
             "  transitions: " + ", ".join(f"{t['mode']}@{t['sim_s']:.1f}s"
                                           for t in summary["transitions"]),
         ]

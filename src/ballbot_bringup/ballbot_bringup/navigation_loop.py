@@ -106,14 +106,17 @@ class NavigationLoop:
 
     def robot_state(self) -> tuple[np.ndarray, float, str]:
         """(z map frame, heading map frame, mode) as the navigator sees them."""
-        stack, est = self.loop.stack, self.loop.rec.est
+        est = self.loop.rec.est
+        # the mode the controllers act in: the estimate's (as ballbot_state carries it),
+        # a tick behind a request
+        mode = self.loop.rec.mode[-1] if self.loop.rec.mode else self.loop.stack.mode
         if self.state_source == "truth" or not est["x"]:
             tr = self.loop.measurement.truth
             z = np.array([tr["x"], tr["y"], tr["vx"], tr["vy"]])
-            return z, float(tr["heading"]), stack.mode
+            return z, float(tr["heading"]), mode
         p = self._from_odom((est["x"][-1], est["y"][-1]))
         v = self._from_odom((est["vx"][-1], est["vy"][-1]), vectors=True)
-        return np.array([*p, *v]), float(est["yaw"][-1] + self.odom[2]), stack.mode
+        return np.array([*p, *v]), float(est["yaw"][-1] + self.odom[2]), mode
 
     # ---------------------------------------------------------------- inputs
     @property

@@ -6,7 +6,8 @@ topics it wanted and did not find):
 * ``xy_track.png``      ball track over the map (OccupancyGrid background, obstacles
   black): ground truth (map frame), the estimate (``odom``, aligned to the map at the
   first common instant when ground truth exists), the planned ``plan`` and
-  ``reference_trajectory``, the goal, start and end markers.
+  ``reference_trajectory``, the cells the navigator's laser grid saw as obstacles
+  (``policy_markers``), the goal, start and end markers.
 * ``body_angles.png``   roll and pitch in degrees: estimated (``ballbot_state``) vs
   desired (``body_angle_cmd``).
 * ``velocity.png``      ball velocity x, y and speed: estimate, ground truth, ``cmd_vel``.
@@ -71,7 +72,7 @@ class BagData:
 
 WANTED = ("map", "ground_truth/odom", "odom", "ballbot_state", "body_angle_cmd", "plan",
           "reference_trajectory", "ball_motor_cmd", "mode", "cmd_vel", "goal_pose",
-          "diagnostics", "clock")
+          "diagnostics", "clock", "policy_markers")
 
 
 def load(bag: str | Path) -> BagData:
@@ -296,6 +297,11 @@ def plot_xy(data: BagData, out: Path, plt) -> Path:
                 alpha=1.0 if last else 0.35,
                 label="reference_trajectory (latest)" if last else None, zorder=2)
         bounds += [(rx.min(), ry.min()), (rx.max(), ry.max())]
+    seen = laser_obstacles(data)
+    if len(seen):
+        ax.scatter(seen[:, 0], seen[:, 1], s=14, marker="s", color="tab:red", alpha=0.6,
+                   zorder=5, label="obstacles the laser saw (navigator)")
+        bounds += [tuple(seen.min(axis=0)), tuple(seen.max(axis=0))]
     for i, (_, goal) in enumerate(data.get("goal_pose")):
         ax.plot(goal.pose.position.x, goal.pose.position.y, "*", color="gold", ms=16,
                 mec="black", zorder=6, label="goal" if i == 0 else None)
@@ -330,6 +336,14 @@ def plot_xy(data: BagData, out: Path, plt) -> Path:
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+def laser_obstacles(data: BagData) -> np.ndarray:
+    """(K, 2) map-frame centres of every cell the navigator's laser grid marked as an
+    obstacle during the run (its ``laser_obstacles`` markers, all messages)."""
+    pts = {(round(p.x, 3), round(p.y, 3)) for _, arr in data.get("policy_markers")
+           for m in arr.markers if m.ns == "laser_obstacles" for p in m.points}
+    return np.array(sorted(pts), dtype=float).reshape(-1, 2)
 
 
 def _time_fig(plt, rows: int, title: str):

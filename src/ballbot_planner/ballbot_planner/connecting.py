@@ -9,12 +9,14 @@ planner (4.2) and runs them like policies:
 * onto the goal: a goal that is not the centre of a rest policy's goal set is reached
   exactly, by a move from that policy's end (its lattice point) to the goal.
 
-A connecting motion is a nonic (degree-9) rest-to-rest ball motion with the body shape
-the planner plans for it (the thesis's map q_s = K a: the nonic's acceleration and its
-first two derivatives vanish at both ends, so shape, rate and acceleration are exactly
-zero there and the motion joins a rest trim gracefully). Its duration is the shortest
-that keeps the peak speed and acceleration within ``max_speed`` and ``max_accel`` (and
-at least ``min_duration``).
+A connecting motion is a maneuver primitive like the palette's own
+(``primitives.maneuver``): a nonic (degree-9) rest-to-rest ball motion with the body
+shape the planner plans for it, with the palette design's shape map and end blend
+(``palette.yaml``: the second-order map with its K2 term faded at the ends), so shape,
+rate and acceleration are exactly zero at both ends and the motion joins a rest trim
+gracefully, and the feedforward keeps up with the motion as the palette's do. Its
+duration is the shortest that keeps the peak speed and acceleration within
+``max_speed`` and ``max_accel`` (and at least ``min_duration``).
 
 Like a policy it has a domain: a tube about its reference, ``tube_velocity`` (m/s) wide
 in velocity and in position ``tube_position`` (m) wide, narrowed to ``tube_end`` at its
@@ -35,6 +37,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .primitives import maneuver
 from .trajectories import Nonic
 
 __all__ = ["ConnectConfig", "ConnectingMotion", "ConnectionPlanner", "point_clearance",
@@ -112,14 +115,23 @@ class ConnectingMotion:
 
 
 class ConnectionPlanner:
-    """Plans connecting motions with a ``ShapePlanner`` of the 3D model (body shape)."""
+    """Plans connecting motions with a ``ShapePlanner`` of the 3D model (body shape),
+    shaped as the palette's maneuvers (``design``: palette.yaml's content by default)."""
 
-    def __init__(self, shape_planner, config: ConnectConfig):
+    def __init__(self, shape_planner, config: ConnectConfig, design: dict | None = None):
         if tuple(shape_planner.shape_names) != ("phi_x", "phi_y"):
             raise ValueError(f"connecting motions need the body-only 3D model's planner "
                              f"(shape phi_x, phi_y), got {shape_planner.shape_names}")
+        if design is None:
+            from .palette import load_design
+            design = load_design()
         self.shape_planner = shape_planner
         self.config = config
+        self.shape_map = str(design["shape_map"])
+        self.blend = float(design["shape_end_blend"])
+        if config.min_duration < 2.0 * self.blend:
+            raise ValueError(f"connect.min_duration ({config.min_duration} s) must be at least "
+                             f"twice the palette's shape_end_blend ({self.blend} s)")
 
     def duration(self, distance: float) -> float:
         """Shortest duration (s) of a rest-to-rest nonic over ``distance`` (m) within
@@ -137,20 +149,16 @@ class ConnectionPlanner:
         if a.shape != (2,) or b.shape != (2,) or not np.all(np.isfinite([*a, *b])):
             raise ValueError(f"connecting motion: start and end must be finite (x, y), got {start}, {end}")
         T = self.duration(float(np.linalg.norm(b - a)))
-        desired = Nonic(T, np.zeros(2), b - a)
-        plan = self.shape_planner.plan(desired, shape_map="thesis")
-        t = np.asarray(plan.t, dtype=float)
-        pos, vel, acc = (desired.evaluate(t, k) for k in range(3))
-        pos[0], pos[-1] = 0.0, b - a             # exact rest ends (rounding is 1e-16)
-        vel[[0, -1]] = 0.0
-        acc[[0, -1]] = 0.0
+        prim = maneuver(kind, self.shape_planner, T, b - a, 0.0, (0.0, 0.0), self.shape_map,
+                        self.blend)
+        pos = prim.position
         c = self.config
         travelled = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pos, axis=0), axis=1))])
         tube = np.minimum(c.tube_position,
                           c.tube_end + np.minimum(travelled, travelled[-1] - travelled))
-        return ConnectingMotion(kind, t, pos + a, vel, acc, np.asarray(plan.qs, float),
-                                np.asarray(plan.qsd, float), np.asarray(plan.qsdd, float),
-                                tube, c.tube_velocity, float(plan.sse))
+        return ConnectingMotion(kind, prim.t, pos + a, prim.velocity, prim.acceleration,
+                                prim.body_angles, prim.body_rates, prim.body_accels,
+                                tube, c.tube_velocity, float(prim.spec["planner_sse"]))
 
 
 def point_clearance(occupied: np.ndarray, resolution: float, origin, points,

@@ -69,6 +69,7 @@ class PolicyPlanner:
         self.blocked = np.zeros(self.library.size, np.int32)
         self.replanners: list[Replanner] = []
         self.surveillance: SurveillancePlan | None = None
+        self.trees_built = 0                 # base trees built for goals so far
 
     @staticmethod
     def configuration(**library_overrides) -> dict:
@@ -155,6 +156,7 @@ class PolicyPlanner:
             if np.array_equal(base.roots, nodes) and np.array_equal(base.root_cost, costs):
                 return self.replanners[0].tree
         base = build_tree(self.graph, nodes, cost=self.cost, root_cost=costs)
+        self.trees_built += 1
         replanner = Replanner(self.graph, base, self.repair)
         replanner.update(self.valid)
         self.replanners = [replanner]
@@ -164,6 +166,7 @@ class PolicyPlanner:
     def set_surveillance(self, goals) -> SurveillancePlan:
         """Cyclic goals (K, 4) through constant-velocity trims; one repaired tree each."""
         plan = SurveillancePlan.build(self.graph, goals, valid=self.valid, cost=self.cost)
+        self.trees_built += len(plan.goal_nodes)
         self.replanners = []
         for k, node in enumerate(plan.goal_nodes):
             replanner = Replanner(self.graph, build_tree(self.graph, node, cost=self.cost), self.repair)

@@ -498,8 +498,12 @@ class Supervisor:
         c, g = self.config, self.goal
         seg = self.plan[self.active]
         tau = (self.now - seg.start_ns) / NS
-        if not seg.contains(tau, self.z, outer=True):
-            self._leave(out, "domain_exit", f"pushed away from the goal (level {seg.level(tau, self.z):.2f})")
+        # at rest at the end: a policy's goal set holds it (its domain at t_f); after a
+        # connecting motion (whose tube narrows to its end), the tube's full width
+        away = (not seg.contains(tau, self.z, outer=True)) if seg.tube is None else \
+            math.hypot(self.z[0] - g.poses[0, 0], self.z[1] - g.poses[0, 1]) > self.connector.config.tube_position
+        if away:
+            self._leave(out, "domain_exit", "pushed away from the goal")
             return
         if self._arrived_ns is None:
             self._arrived_ns = self.now
@@ -784,8 +788,11 @@ class Supervisor:
         """Polylines (map frame, (M, 2) arrays) of what the markers show: ``active``, the
         running segment's D' at ``slices`` times from now to its end; ``plan``, the
         reference to the goal; ``start_sets`` and ``policies``, the start sets and
-        motions of the tree's nodes that start within ``radius`` of the robot."""
-        out = {"active": [], "plan": [], "start_sets": [], "policies": []}
+        motions of the tree's nodes that start within ``radius`` of the robot;
+        ``laser_obstacles``, (K, 2) centres of the cells the laser marked as obstacles."""
+        rows, cols = np.nonzero(self.planner.laser.dynamic)
+        out = {"active": [], "plan": [], "start_sets": [], "policies": [],
+               "laser_obstacles": self.library.grid.cell_centers(rows, cols)}
         if self.state == "executing" and self.plan:
             seg = self.plan[self.active]
             now = max(0.0, (self.now - seg.start_ns) / NS)

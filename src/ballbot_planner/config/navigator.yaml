@@ -22,7 +22,7 @@ navigator:
       merge_symmetric: true        # one instance for the rotations of a policy that look the same (the rest trim)
     coverage:
       target: 0.9                  # fraction of bounded position states inside some start set
-      max_halvings: 2              # times the spacing may be halved to reach the target
+      max_halvings: 1              # times the spacing may be halved to reach the target (each halving builds 4x the lattice copies: the navigator builds every spacing it tries at start-up)
       samples: 20000               # uniform samples of the bounded position state space
       speed_bound: 0.25            # m/s, velocities sampled uniformly in the disc of this radius
       seed: 0                      # sampling seed
@@ -51,8 +51,8 @@ navigator:
       max_accel: 0.5               # m/s^2, peak acceleration of a connecting motion
       min_duration: 1.0            # s, shortest connecting motion
       tube_position: 0.2           # m, its domain: position error allowed about its reference (grown footprint for the collision check)
-      tube_end: 0.1                # m, the position tube's radius at the motion's two ends (it widens with the distance from them)
-      tube_velocity: 0.3           # m/s, velocity error allowed about its reference
+      tube_end: 0.05               # m, the position tube's radius at the motion's two ends (it widens with the distance from them): the robot stands at its start
+      tube_velocity: 0.5           # m/s, velocity error allowed about its reference
       max_distance: 1.0            # m, farthest start set a connecting motion goes to
       candidates: 8                # start sets (nearest or cheapest first) tried per connecting motion
       sample_period: 0.01          # s, sampling of connecting motions (the shape planner's grid)

@@ -621,8 +621,9 @@ class NavigatorNode(BallbotNode):
         markers = [Marker(action=Marker.DELETEALL)]
         styles = {"active": (0.03, (1.0, 0.4, 0.0, 0.9)), "plan": (0.03, (0.1, 0.4, 1.0, 0.9)),
                   "start_sets": (0.01, (0.2, 0.8, 0.2, 0.6)), "policies": (0.01, (0.5, 0.5, 0.5, 0.6))}
-        for ns, lines in view.items():
-            width, rgba = styles[ns]
+        for ns, width_rgba in styles.items():
+            width, rgba = width_rgba
+            lines = view[ns]
             for i, line in enumerate(lines):
                 m = Marker(ns=ns, id=i, type=Marker.LINE_STRIP, action=Marker.ADD)
                 m.header.frame_id, m.header.stamp = self.frames[0], stamp
@@ -631,6 +632,17 @@ class NavigatorNode(BallbotNode):
                 m.pose.orientation.w = 1.0
                 m.points = [Point(x=float(x), y=float(y), z=0.02) for x, y in line]
                 markers.append(m)
+        cells = view.get("laser_obstacles")
+        if cells is not None and len(cells):
+            g = self.planner.library.grid
+            m = Marker(ns="laser_obstacles", id=0, type=Marker.CUBE_LIST, action=Marker.ADD)
+            m.header.frame_id, m.header.stamp = self.frames[0], stamp
+            m.scale.x = m.scale.y = g.resolution
+            m.scale.z = 0.05
+            m.color = ColorRGBA(r=0.9, g=0.1, b=0.1, a=0.8)
+            m.pose.orientation.w = 1.0
+            m.points = [Point(x=float(x), y=float(y), z=0.025) for x, y in cells]
+            markers.append(m)
         self.pub_markers.publish(MarkerArray(markers=markers))
 
     def _on_scan(self, msg: LaserScan) -> None:
@@ -679,7 +691,8 @@ class NavigatorNode(BallbotNode):
             lib = self.planner.library
             values.update(instances=lib.size, edges=self.planner.graph.edges,
                           spacing_m=lib.spacing, build_s=f"{self.build_seconds:.3f}",
-                          dynamic_cells=int(self.planner.laser.dynamic.sum()))
+                          dynamic_cells=int(self.planner.laser.dynamic.sum()),
+                          trees_built=self.planner.trees_built)
             if self.planner.coverage_history:
                 values["coverage"] = f"{self.planner.coverage_history[-1]['coverage']:.3f}"
         if self.replan_ms:
