@@ -84,8 +84,8 @@ def _judge(run, prefix: str, map_name: str, t0: float, t1: float, goal=None,
         out.append(_rec(f"{prefix}.arrival_error_m", err, "m", ARRIVAL_M, "lower",
                         "ground truth at the end against the goal"))
     if graceful:
-        ref = tracked_reference(run.nav.references, tr["t"])
-        steps = largest_steps(tr["t"], ref)
+        ticks = np.arange(t0, t1, 0.005)        # every control period (the observer may miss some)
+        steps = largest_steps(ticks, tracked_reference(run.nav.references, ticks))
         out += [_rec(f"{prefix}.reference_jump_position_m", steps["position"], "m"),
                 _rec(f"{prefix}.reference_jump_velocity_mps", steps["velocity"], "m/s"),
                 _rec(f"{prefix}.reference_jump_acceleration_mps2", steps["acceleration"], "m/s^2",

@@ -83,12 +83,13 @@ class DemoClient:
         self.node.create_subscription(DiagnosticArray, "diagnostics", self._on_diagnostics, qos)
         self.goal_pub = self.node.create_publisher(PoseStamped, "goal_pose", QoSProfile(
             depth=1, reliability=ReliabilityPolicy.RELIABLE))
+        self._stopping = threading.Event()
         self._thread = threading.Thread(target=self._spin, daemon=True)
         self._thread.start()
 
     def _spin(self) -> None:
         try:
-            while self.context.ok():
+            while self.context.ok() and not self._stopping.is_set():
                 self.executor.spin_once(timeout_sec=0.05)
         except Exception:  # shutdown races end the spin thread
             pass
@@ -184,6 +185,10 @@ class DemoClient:
             raise StageFailed(stage, f"push refused: {res.message}")
 
     def close(self) -> None:
+        # the spin thread must be out of its wait before the node goes (the executor's
+        # wait set holds the node's entities)
+        self._stopping.set()
+        self._thread.join(timeout=5.0)
         self.executor.shutdown(timeout_sec=1.0)
         self.node.destroy_node()
         self.context.try_shutdown()

@@ -81,7 +81,10 @@ class NavigationRun(GraphRun):
             "localizer": {"initial_pose.set": True, "initial_pose.x": x, "initial_pose.y": y,
                           "initial_pose.yaw": yaw, **(localizer or {})},
             "navigator": dict(navigator or {})}
-        hw = {"initial.x": x, "initial.y": y, "initial.yaw": yaw, **(hw_params or {})}
+        # at most real time: the navigator is not part of the lockstep, and its commands
+        # reach the controllers later in simulated time the faster the simulation runs
+        hw = {"initial.x": x, "initial.y": y, "initial.yaw": yaw, "lockstep_max_rate": 1.0,
+              **(hw_params or {})}
         super().__init__(lockstep=lockstep, legs_down=legs_down, seed=seed, hw_params=hw,
                          node_params=node_params, log_dir=log_dir, echo=echo, compose=compose,
                          extra_nodes=NAVIGATION_NODES, map_name=map_name)
@@ -256,14 +259,18 @@ def _reference_arrays(msg):
 
 
 def tracked_reference(references: list, times: np.ndarray) -> dict:
-    """The reference the outer loop tracks at each of ``times`` (s): the latest of
-    ``references`` ((t received s, ReferenceTrajectory) in order) received before,
+    """The reference the outer loop tracks at each of ``times`` (s): of ``references``
+    ((t received s, ReferenceTrajectory) in the order they came), the latest in force,
     sampled as the outer loop samples it (held at rest at its end); NaN before the first.
+    A reference is in force from its stamp (when it applies: the navigator stamps a
+    continuation with the start of the motion under way, which it repeats exactly, and a
+    new start with the time it sent it), not from when an observer happened to get it.
     Returns ``position``, ``velocity``, ``acceleration`` (M, 2) in the references' frame."""
     times = np.asarray(times, float)
     out = {f: np.full((times.size, 2), np.nan) for f in ("position", "velocity", "acceleration")}
-    received = np.array([t for t, _ in references])
-    which = np.searchsorted(received, times, side="right") - 1
+    stamps = np.array([m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec for _, m in references])
+    since = np.maximum.accumulate(stamps) if stamps.size else stamps
+    which = np.searchsorted(since, times, side="right") - 1
     for i in np.unique(which[which >= 0]):
         stamp, t, arr = _reference_arrays(references[i][1])
         sel = which == i
@@ -281,7 +288,8 @@ def tracked_reference(references: list, times: np.ndarray) -> dict:
 
 
 def largest_steps(times: np.ndarray, ref: dict) -> dict:
-    """The largest change of the tracked reference from one control tick to the next:
+    """The largest change of the tracked reference from one tick of ``times`` (give every
+    control period: a gap would count as a jump) to the next:
     position beyond what its velocity explains (m), velocity beyond what its
     acceleration explains (m/s), acceleration (m/s^2). A jump where one reference
     replaces another shows here; a continuous reference moves by O(dt^2), O(dt^2) and

@@ -143,8 +143,10 @@ class ConnectionPlanner:
                 math.sqrt(a_peak * distance / c.max_accel))
         return math.ceil(T / c.sample_period - 1e-9) * c.sample_period
 
-    def plan(self, kind: str, start, end) -> ConnectingMotion:
-        """The motion at rest from ``start`` to rest at ``end`` (x, y, map frame)."""
+    def plan(self, kind: str, start, end, start_tube: float | None = None) -> ConnectingMotion:
+        """The motion at rest from ``start`` to rest at ``end`` (x, y, map frame); the
+        tube's radius at the start ``start_tube`` (m, default tube_end: e.g. less where
+        the robot stands closer to an obstacle)."""
         a, b = np.asarray(start, float), np.asarray(end, float)
         if a.shape != (2,) or b.shape != (2,) or not np.all(np.isfinite([*a, *b])):
             raise ValueError(f"connecting motion: start and end must be finite (x, y), got {start}, {end}")
@@ -154,8 +156,9 @@ class ConnectionPlanner:
         pos = prim.position
         c = self.config
         travelled = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pos, axis=0), axis=1))])
-        tube = np.minimum(c.tube_position,
-                          c.tube_end + np.minimum(travelled, travelled[-1] - travelled))
+        r0 = c.tube_end if start_tube is None else min(float(start_tube), c.tube_end)
+        tube = np.minimum(c.tube_position, np.minimum(r0 + travelled,
+                                                       c.tube_end + travelled[-1] - travelled))
         return ConnectingMotion(kind, prim.t, pos + a, prim.velocity, prim.acceleration,
                                 prim.body_angles, prim.body_rates, prim.body_accels,
                                 tube, c.tube_velocity, float(prim.spec["planner_sse"]))

@@ -197,6 +197,7 @@ class Supervisor:
         self.sent: Follow | None = None
         self.sent_last = -1                 # plan index of the last segment sent
         self._resend = False
+        self._dead_end = False              # the plan stops short of the goal (new obstacles)
         self._recovering_since = 0
         self.now = 0
         self.z = np.zeros(4)
@@ -302,6 +303,7 @@ class Supervisor:
         if self.state == "executing" and self.plan:
             self._truncate_after_active()       # the running segment finishes gracefully
             self._resend = True
+            self._dead_end = not self._plan_reaches_goal()
             self.detail = "new goal: continuing from the running policy"
         else:
             self.plan, self.sent = [], None
@@ -388,12 +390,21 @@ class Supervisor:
         try:
             seg = self.plan[self.active]
             if not self._segment_clear(seg):
-                self._log("blocked", f"an obstacle invalidates the running {seg.label.primitive}")
-                self._leave(out, "domain_exit", "the running motion is blocked by a new obstacle")
-                return out
+                if not self._remainder_clear(seg):
+                    self._log("blocked", f"an obstacle is in the way of the running {seg.label.primitive}")
+                    self._leave(out, "domain_exit", "the running motion is blocked by a new obstacle")
+                    return out
+                # the obstacle lies where the policy has been: it runs to its end and the
+                # plan continues from there
+                self._log("invalidated", f"an obstacle invalidates the running "
+                                         f"{seg.label.primitive}, behind the robot")
             before = [s.label for s in self.plan[self.active + 1:self.sent_last + 1]]
             self._truncate_after_active()
             self._extend(self.now + int(self.config.horizon * NS))
+            self._dead_end = not self._plan_reaches_goal()
+            if self._dead_end and self._switch_to_cover(out, "the new tree leads nowhere from "
+                                                             f"the running {seg.label.primitive}"):
+                return out
             after = [s.label for s in self.plan[self.active + 1:self.sent_last + 1]]
             if after != before:
                 self._log("replan", f"the tree changed the plan after {seg.label.primitive}")
@@ -486,6 +497,9 @@ class Supervisor:
             self._leave(out, "domain_exit", f"left the domain of {seg.label.primitive} "
                                             f"(level {seg.level(tau, self.z):.2f})")
             return
+        if self._dead_end and self._switch_to_cover(out, f"the running {seg.label.primitive} "
+                                                         "leads nowhere"):
+            return
         self.detail = f"running {seg.label.primitive}"
         if self._resend:
             self._send(out, graceful=True)
@@ -535,6 +549,31 @@ class Supervisor:
         self._log(kind, why)
         self._enter(out, kind)
 
+    def _plan_reaches_goal(self) -> bool:
+        """Whether the plan from the running segment goes on to the goal (surveillance:
+        on round the goals), looking at most a few dozen segments ahead."""
+        limit = 40 * (len(self.goal.poses) if self.goal.kind == "surveillance" else 10)
+        i = self.active
+        while i - self.active < limit:
+            if self.plan[i].terminal:
+                return True
+            if self._next(i) is None:
+                return False
+            i += 1
+        return True
+
+    def _switch_to_cover(self, out: list, why: str) -> bool:
+        """On a plan that leads nowhere (a new obstacle): switch at once to the covering
+        policy that reaches the goal soonest, if one holds the state (else the running
+        motion goes on, and the check repeats). True if it switched."""
+        node = self._best_cover()
+        seg = self.plan[self.active]
+        if node is None or (seg.kind == "policy" and node == seg.node):
+            return False
+        self._log("replan", f"{why}: switching to {self.library.placement(node).policy.name}")
+        self._start([self._policy(node, self._leg_now())], out, "replan")
+        return True
+
     def _backup(self, out: list, why: str) -> None:
         self._log("backup", f"backup controller (station keeping): {why}")
         prev = self.plan[self.active].label.primitive if self.plan else "-"
@@ -552,6 +591,7 @@ class Supervisor:
             s.start_ns = self.now
         self.plan, self.active = list(first), 0
         self.state = "executing"
+        self._dead_end = not self._plan_reaches_goal()
         self._arrived_ns = self._aligning_since = None
         self._send(out, graceful=False, kind=kind)
 
@@ -658,10 +698,23 @@ class Supervisor:
             nxt = connect_segment(motion, self._connect_cost(motion))
             nxt.goal_id, nxt.terminal = g.id, True
             return nxt
-        nxt = int(self._tree(leg).next_to_goal[node])
+        tree = self._tree(leg)
+        nxt = int(tree.next_to_goal[node])
+        if nxt < 0 and not self.planner.valid[node]:
+            nxt = self._best_successor(node, tree)   # an invalidated policy run to its end
         if nxt < 0:
             return None
         return self._policy(nxt, leg)
+
+    def _best_successor(self, node: int, tree) -> int:
+        """The valid successor of ``node`` in the graph that reaches the goal soonest
+        (-1: none)."""
+        succ = self.planner.graph.successors(node)
+        succ = succ[self.planner.valid[succ]]
+        if succ.size == 0:
+            return -1
+        cost = tree.cost_to_goal[succ]
+        return int(succ[np.argmin(cost)]) if np.isfinite(cost).any() else -1
 
     def _best_cover(self) -> int | None:
         if self.goal is None:
@@ -685,8 +738,14 @@ class Supervisor:
         move = np.array([self.connector.duration(d) for d in dist[idx]]) \
             if self.planner.cost == "time" else dist[idx]
         score = move + tree.cost_to_goal[nodes[idx]]
+        # the robot stands at the start: the tube there is what room it has (at most
+        # tube_end, at least 2 cm), widening as the motion leaves
+        room = float(self._clearance(p[None, :], self.radius + c.tube_end)[0]) - self.radius
+        start_tube = min(c.tube_end, room - 0.005)
+        if start_tube < 0.02:
+            return None
         for i in idx[np.argsort(score, kind="stable")][:c.candidates]:
-            motion = self.connector.plan("connect_start", p, self._rest_start_xy[i])
+            motion = self.connector.plan("connect_start", p, self._rest_start_xy[i], start_tube)
             if not self._motion_clear(motion):
                 continue
             seg = connect_segment(motion, self._connect_cost(motion))
@@ -719,6 +778,18 @@ class Supervisor:
         if seg.kind == "policy":
             return bool(self.planner.valid[seg.node])
         return self._motion_clear(seg)
+
+    def _remainder_clear(self, seg: Segment) -> bool:
+        """Whether the part of the running segment still ahead (from now to its end)
+        keeps its domain, grown by the footprint, clear of the map's and the laser's
+        obstacles (each sample's D' taken as the disc of its largest half-axis)."""
+        k0 = seg._index((self.now - seg.start_ns) / NS)
+        ks = np.arange(k0, len(seg.t), 5)
+        if ks[-1] != len(seg.t) - 1:
+            ks = np.append(ks, len(seg.t) - 1)
+        reach = np.array([math.sqrt(float(np.linalg.eigvalsh(seg.outline_covariance(seg.t[k]))[-1]))
+                          for k in ks]) + self.radius
+        return bool(np.all(self._clearance(seg.position[ks], float(reach.max())) >= reach))
 
     def _check_dynamic_clearance(self, xy) -> None:
         if self._clearance(np.asarray(xy, float)[None, :], self.radius)[0] < self.radius:

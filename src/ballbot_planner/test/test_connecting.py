@@ -35,7 +35,9 @@ def test_rest_to_rest_within_the_limits_with_exact_ends(planner, end):
     k = int(np.argmax(np.abs(m.acceleration[:, 0])))
     if abs(end[0]) > 0.1:
         assert np.sign(m.body_angles[k, 1]) == np.sign(m.acceleration[k, 0])
-    assert m.tube[0] == m.tube[-1] == c.tube_end and m.tube.max() <= c.tube_position
+    assert m.tube[0] == pytest.approx(c.tube_end) and m.tube[-1] == pytest.approx(c.tube_end)
+    assert m.tube.max() <= c.tube_position
+    assert planner.plan("connect_start", (1.0, 2.0), (1.5, 2.0), 0.02).tube[0] == pytest.approx(0.02)
 
 
 def test_point_clearance_is_the_exact_distance_to_the_cell_squares():

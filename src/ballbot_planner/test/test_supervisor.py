@@ -273,3 +273,27 @@ def test_surveillance_passes_the_goals_in_a_cycle(connector):
     assert len(reached) == 8
     assert sup.max_graceful_jump()["acceleration"] < 1e-9
     assert sup.status().goal is not None
+
+
+def test_an_obstacle_behind_the_running_policy_lets_it_finish(connector):
+    planner, sup = make(connector)
+    robot = IdealRobot((0.5, 0.5))
+    sup.set_goal(0, 2.0, 2.0)
+    t, cell = 0, None
+    while t < 30 * NS and cell is None:           # a policy already 0.45 m under way
+        robot.apply(sup.update(t, robot.state(t), 0.0, robot.mode), t)
+        t += STEP
+        seg = sup.plan[sup.active] if sup.plan else None
+        if seg is not None and seg.kind == "policy" and \
+                np.linalg.norm(robot.state(t)[:2] - seg.position[0]) > 0.45:
+            cell = planner.library.grid.cell_of(seg.position[0])
+    running = sup.plan[sup.active]
+    grid = np.zeros(planner.library.grid.shape, bool)
+    grid[cell[0], cell[1]] = True                 # where it started: now behind the robot
+    assert running.node in planner.set_dynamic_obstacles(grid).newly_invalid
+    robot.apply(sup.on_tree_changed(), t)
+    assert sup.events[-1][1] in ("invalidated", "replan") and sup.plan[sup.active] is running
+    t = run(sup, robot, t, 60 * NS)
+    assert sup.state == "succeeded"
+    assert not any(s.kind in ("domain_exit", "backup", "replan") for s in sup.switches)
+    assert sup.max_graceful_jump()["acceleration"] < 1e-9

@@ -214,6 +214,7 @@ class NavigatorNode(BallbotNode):
                       "goals": 0, "goals_rejected": 0}
         self.replan_ms: list[float] = []
         self.replan_ms_max = 0.0
+        self._events_logged = 0
         self._last_published = None
 
         self.pub_ref = self.create_publisher(ReferenceTrajectory, "reference_trajectory", qos.CONTROL)
@@ -295,6 +296,7 @@ class NavigatorNode(BallbotNode):
                 self._run(self.core.cancel(self.state_ns, "the map changed"))
                 self._finish_action(False, "the map changed; the library was rebuilt")
             self.planner, self.core, self.build_seconds = built
+            self._events_logged = 0
             lib = self.planner.library
             self.get_logger().info(
                 f"policy library: {lib.size} instances at spacing {lib.spacing:g} m, "
@@ -389,6 +391,7 @@ class NavigatorNode(BallbotNode):
 
     # ================================================================ commands
     def _run(self, commands: list) -> None:
+        self._log_events()
         for c in commands:
             if isinstance(c, Follow):
                 self._publish_reference(c)
@@ -397,6 +400,22 @@ class NavigatorNode(BallbotNode):
             elif isinstance(c, SetHeading):
                 T = self.map_from_odom() or Transform()
                 self.pub_heading.publish(Float64(data=float(c.yaw - T.yaw)))
+
+    def _log_events(self) -> None:
+        """The supervisor's new events on the log (switches at debug level)."""
+        if self.core is None:
+            return
+        new = self.core.events[self._events_logged:]
+        self._events_logged = len(self.core.events)
+        log = self.get_logger()
+        for t, kind, text in new:
+            line = f"[{t:.2f} s] {kind}: {text}"
+            if kind == "switch":
+                log.debug(line)
+            elif kind == "failed":
+                log.warn(line)
+            else:
+                log.info(line)
 
     def _publish_reference(self, f: Follow) -> None:
         if not f.graceful or self.odom_from_map is None:
@@ -475,7 +494,7 @@ class NavigatorNode(BallbotNode):
             return text
         self._adopt_action(run_)
         self.last_error = ""
-        self.get_logger().info(self.core.events[-1][2] if self.core.events else "goal accepted")
+        self._log_events()
         self._publish_status()
         return ""
 
