@@ -151,17 +151,6 @@ def _plot(name: str, map_name: str, tracks: list, plan=None, circles=(), seen=No
     return path
 
 
-def _under_way(run, goal) -> tuple[float, int]:
-    """Start the graph's run towards ``goal``: (its start s, statuses seen before)."""
-    run.wait_started()
-    run.wait_navigator()
-    t0 = run.now()
-    seen = run.goal(*goal)
-    run.wait_until(lambda: (s := run.status()) is not None and s.state == "executing", 30.0,
-                   "executing")
-    return t0, seen
-
-
 def _go(run, goal, sim_timeout=90.0, yaw=0.0):
     t0 = run.now()
     seen = run.goal(*goal, yaw)
@@ -220,7 +209,7 @@ def fast_straight() -> list[dict]:
 def disturbance() -> list[dict]:
     from ballbot_bringup.navigation_run import NavigationRun
     with NavigationRun("lab", start=(0.5, 0.5, 0.0)) as run:
-        t0, seen = _under_way(run, GOAL)
+        t0, seen = run.start_goal(GOAL)
         run.advance(run.now() + 3.5)
         t_push = run.now()
         ok, msg = run.push(-25.0, 0.0, duration=2.0)          # held against its motion ...
@@ -332,7 +321,7 @@ def bad_goals() -> list[dict]:
              ("wrong_frame", (1.0, 1.0), "nowhere")]
     records, messages = [], {}
     with NavigationRun("lab", start=(0.5, 0.5, 0.0)) as run:
-        t0, seen = _under_way(run, GOAL)
+        t0, seen = run.start_goal(GOAL)
         for reason, (x, y), frame in cases:
             before = len(run.nav.statuses)
             run.goal(x, y, 0.0, frame)

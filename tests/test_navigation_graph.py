@@ -20,12 +20,7 @@ BAD = [("not_finite", (math.nan, 1.0), "map"), ("outside_map", (9.0, 1.0), "map"
 
 def test_a_goal_through_the_graph_with_bad_goals_on_the_way(tmp_path):
     with NavigationRun("lab", start=(0.5, 0.5, 0.0), log_dir=tmp_path / "logs") as run:
-        run.wait_started()
-        run.wait_navigator()
-        t0 = run.now()
-        seen = run.goal(*GOAL)
-        run.wait_until(lambda: (s := run.status()) is not None and s.state == "executing", 30.0,
-                       "executing")
+        t0, seen = run.start_goal(GOAL)
         messages = {}
         for reason, (x, y), frame in BAD:
             before = len(run.nav.statuses)

@@ -205,6 +205,17 @@ class NavigationRun(GraphRun):
                                    f"{s.state if s else '-'} {s.last_error if s else ''}")
             time.sleep(0.01)
 
+    def start_goal(self, goal, yaw: float = 0.0) -> tuple[float, int]:
+        """Once the graph and the navigator are up, send ``goal`` and wait until the
+        navigator runs it: (simulated time it was sent, statuses seen before it)."""
+        self.wait_started()
+        self.wait_navigator()
+        t0 = self.now()
+        seen = self.goal(*goal, yaw)
+        self.wait_until(lambda: (s := self.status()) is not None and s.state == "executing",
+                        30.0, f"the navigator executing {goal}")
+        return t0, seen
+
     def wait_result(self, seen: int, goal, sim_timeout: float) -> str:
         """The final state (succeeded / failed) of the goal at ``goal`` (x, y) published
         after ``seen`` statuses."""
