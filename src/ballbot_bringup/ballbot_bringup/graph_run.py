@@ -8,7 +8,9 @@ node declares them) in a ``ballbot_bringup.processes.ProcessGroup``: hw_sim and 
 controllers in the layout ``compose`` names (the description's option: ``all``, one
 container process; ``true``, the controllers in one and hw_sim in its own; ``false``,
 one process per node), the arm controller with ``arms=True``, shape_planner with
-``planner=True``; no map_server. An in-process rclpy observer node records the
+``planner=True``; no map_server; hw_sim on the ``empty`` map with the robot at its
+origin (a 10 m room: nothing to bump into) unless ``hw_params`` name another map and
+start. An in-process rclpy observer node records the
 simulator's ground truth (``ground_truth/state``), the estimate (``ballbot_state``),
 ``hw_sim/status``, ``mode`` and ``diagnostics``, and calls ``set_mode``,
 ``hw_sim/apply_disturbance``, publishes ``cmd_vel``, ``heading_cmd``,
@@ -67,7 +69,8 @@ def graph_run_processes(rate: float = 200.0, lockstep: bool = True,
         if "model" in spec.params:
             extra.setdefault("model", model)
         if spec.name == "hw_sim":
-            extra = {"physics_rate": _physics_rate(rate), "seed": seed,
+            # the robot at the origin of the empty map (a 10 m room): nothing in its way
+            extra = {"physics_rate": _physics_rate(rate), "seed": seed, "map": "empty",
                      "initial.x": 0.0, "initial.y": 0.0,
                      "use_sim_time": False,      # hw_sim makes the time
                      **({"start_subscribers": ["joint_states", "ground_truth/state"],
@@ -103,6 +106,7 @@ class Records:
     status: list = field(default_factory=list)     # (t, status)
     modes: list = field(default_factory=list)      # (t, mode)
     diagnostics: dict = field(default_factory=dict)
+    diagnostic_log: list = field(default_factory=list)   # (t, name, level, message), every one
 
     def arrays(self, t0=-math.inf, t1=math.inf, source="truth"):
         rows = [s for s in getattr(self, source) if t0 <= s.t <= t1]
@@ -122,17 +126,22 @@ class GraphRun:
                  hw_params: dict | None = None, node_params: dict | None = None,
                  log_dir: Path | None = None, echo=None, compose: str = "all",
                  planner: bool = False, record_states: bool = True,
-                 extra_nodes: tuple[str, ...] = (), map_name: str = "lab"):
+                 extra_nodes: tuple[str, ...] = (), map_name: str = "lab",
+                 start_order: list[str] | None = None, start_gap: float = 0.0):
+        """``start_order``: the process names in the order to start them (default: the
+        launcher's), ``start_gap`` wall s apart."""
         import rclpy
         from ballbot_common.executor import make_executor
 
         from .processes import ProcessGroup
+        from .ros_domain import isolate
 
         # the command lines first: a bad override fails before anything starts
         processes = graph_run_processes(rate, lockstep, model, legs_down, arms, seed,
                                         hw_params, node_params, compose, planner,
                                         record_states, extra_nodes, map_name)
         self.rate = float(rate)
+        isolate()          # never another run's graph (a benchmark beside a test run)
         self.group = ProcessGroup(log_dir=log_dir, echo=echo)
         self.context = rclpy.Context()
         rclpy.init(context=self.context)
@@ -147,7 +156,14 @@ class GraphRun:
         self.executor.add_node(self.node)
         self._thread = threading.Thread(target=self._spin, daemon=True)
         self._thread.start()
-        for name, argv in processes:
+        self.argvs = dict(processes)
+        if start_order is not None:
+            if sorted(start_order) != sorted(self.argvs):
+                raise ValueError(f"start_order must name {sorted(self.argvs)}, got {start_order}")
+            processes = [(name, self.argvs[name]) for name in start_order]
+        for i, (name, argv) in enumerate(processes):
+            if i and start_gap > 0:
+                time.sleep(start_gap)
             self.group.start(name, argv)
 
     # ---------------------------------------------------------------- observer
@@ -200,9 +216,10 @@ class GraphRun:
 
         def on_diag(m):
             for s in m.status:
+                level = int.from_bytes(s.level, "little") if isinstance(s.level, bytes) else int(s.level)
                 self.rec.diagnostics[s.name] = {kv.key: kv.value for kv in s.values} | {
-                    "_level": int.from_bytes(s.level, "little") if isinstance(s.level, bytes) else int(s.level),
-                    "_message": s.message}
+                    "_level": level, "_message": s.message}
+                self.rec.diagnostic_log.append((self.latest_t, s.name, level, s.message))
 
         if self.record_states:
             n.create_subscription(BallbotState, "ground_truth/state", on_truth, rel)
@@ -267,9 +284,10 @@ class GraphRun:
                                                          duration=float(duration), height=float(height)))
         return r.success, r.message
 
-    def cmd_vel(self, vx: float, vy: float) -> None:
+    def cmd_vel(self, vx: float, vy: float, wz: float = 0.0) -> None:
         m = self._Twist()
         m.linear.x, m.linear.y = float(vx), float(vy)
+        m.angular.z = float(wz)
         self.pub_vel.publish(m)
 
     def heading(self, yaw: float) -> None:
@@ -292,6 +310,22 @@ class GraphRun:
             pt.time_from_start = Duration(sec=d // 1_000_000_000, nanosec=d % 1_000_000_000)
             msg.points.append(pt)
         self.pub_arm.publish(msg)
+
+    def kill(self, name: str, sig: int = 9) -> None:
+        """Send ``sig`` (default SIGKILL) to process ``name`` and forget it (the group's
+        liveness check no longer counts it); ``restart(name)`` starts it again."""
+        import os
+        child = next(c for c in self.group.children if c.name == name)
+        self.group.children.remove(child)
+        os.kill(child.popen.pid, sig)
+        child.popen.wait(timeout=10.0)
+
+    def restart(self, name: str) -> None:
+        """Start process ``name`` again with its command line (rejoining the graph)."""
+        self.group.start(name, self.argvs[name])
+
+    def pid(self, name: str) -> int:
+        return next(c for c in self.group.children if c.name == name).popen.pid
 
     def station(self) -> tuple[float, float]:
         """The outer loop's station point (odom, m) from its latest diagnostics (after a

@@ -15,10 +15,11 @@ from typing import Any, Mapping
 
 from ballbot_dynamics.config import ParameterError, build, node_defaults
 
+from .contacts import ContactConfig
 from .laser import LaserConfig
 from .sensors import ImuConfig
 
-__all__ = ["SimConfig", "InitialState", "DriveConfig", "YawDriveConfig", "LegDriveConfig",
+__all__ = ["SimConfig", "InitialState", "FloorConfig", "DriveConfig", "YawDriveConfig", "LegDriveConfig",
            "ArmJointConfig", "SafetyConfig", "DisturbanceLimits", "EncoderConfig",
            "sim_config", "MODELS"]
 
@@ -66,6 +67,7 @@ class ArmJointConfig:
 @dataclass(frozen=True)
 class SafetyConfig:
     watchdog_timeout: float     # s (simulated) without a ball command: motors off, legs down
+    command_timeout: float      # s (simulated) without a yaw, leg or arm command: that actuator off
     fall_angle: float           # rad, lean at which the robot has fallen (latched)
 
 
@@ -74,6 +76,12 @@ class DisturbanceLimits:
     max_force: float            # N
     max_duration: float         # s
     max_height: float           # m above the ball centre
+
+
+@dataclass(frozen=True)
+class FloorConfig:
+    incline: float              # rad, 0..5 deg; 0: the map's (its YAML's incline), else flat
+    incline_direction: float    # rad, map frame: the direction in which the floor rises
 
 
 @dataclass(frozen=True)
@@ -93,6 +101,7 @@ class SimConfig:
     control_rate: float         # Hz, sensors and command periods (a whole number)
     friction: bool              # ball friction D_c, D_v
     coulomb_smoothing: float    # rad/s, tanh width of the Coulomb sign
+    floor: FloorConfig
     initial: InitialState
     drive: DriveConfig
     yaw: YawDriveConfig
@@ -100,6 +109,7 @@ class SimConfig:
     arms: ArmJointConfig
     safety: SafetyConfig
     disturbance: DisturbanceLimits
+    contacts: ContactConfig
     imu: ImuConfig
     encoders: EncoderConfig
     laser: LaserConfig
@@ -125,6 +135,13 @@ class SimConfig:
             fail("laser.angle_max", "must exceed laser.angle_min")
         if not 0 < self.safety.fall_angle < math.pi / 2:
             fail("safety.fall_angle", "must be in (0, pi/2)")
+        c = self.contacts
+        if c.stiffness <= 0 or c.damping < 0 or c.friction < 0 or c.friction_smoothing <= 0 \
+                or c.margin < 0:
+            fail("contacts", "stiffness and friction_smoothing must be > 0, damping, friction "
+                             "and margin >= 0")
+        if not 0.0 <= self.floor.incline <= math.radians(5.0) + 1e-12:
+            fail("floor.incline", f"must be in [0, 5 deg] (rad), got {self.floor.incline!r}")
         for name in ("orientation_bias", "gyro_bias", "accel_bias"):
             if len(getattr(self.imu, name)) != 3:
                 fail(f"imu.{name}", "must have 3 entries")

@@ -7,7 +7,10 @@ Publishes (relative names): ``clock``; every control period ``imu/data`` (frame
 ``base_footprint``) and ``ground_truth/state`` (BallbotState, frame ``map``; for
 evaluation only) when someone listens; ``scan`` at ``laser.rate`` (frame ``laser``);
 ``hw_sim/status`` (``ok`` | ``watchdog`` | ``fallen``, transient-local) on change, before
-that tick's sensors; ``hw_sim/disturbance`` (the push being applied); ``diagnostics``.
+that tick's sensors; ``hw_sim/disturbance`` (the push being applied); ``hw_sim/contacts``
+(ballbot_msgs/Contacts, frame ``map``: the body's and the ball's contacts with the map's
+walls and the dynamic obstacles, every period while touching and once empty when it
+ends); ``diagnostics``.
 Subscribes ``ball_motor_cmd``, ``yaw_cmd``, ``leg_cmd``, ``arm_cmd`` (each applied from
 the next period it arrives in; refused and reported when invalid). Services
 ``hw_sim/apply_disturbance``, ``hw_sim/reset``, ``hw_sim/set_obstacles``.
@@ -43,8 +46,8 @@ import math
 import os
 import time
 
-from ballbot_msgs.msg import (ArmCommand, BallbotState, BallMotorCommand, HoofContacts,
-                              LegCommand, YawCommand)
+from ballbot_msgs.msg import (ArmCommand, BallbotState, BallMotorCommand, Contact, Contacts,
+                              HoofContacts, LegCommand, YawCommand)
 from ballbot_msgs.srv import ApplyDisturbance, ResetSimulation, SetObstacles
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import WrenchStamped
@@ -70,7 +73,7 @@ PACKAGE = "ballbot_hw_sim"
 
 DESCRIPTIONS = {
     "model": "ballbot_dynamics model to integrate: ballbot_3d or ballbot_3d_arms (adds the arm joints)",
-    "map": "map for the laser: a name in ballbot_hw_sim/maps (lab, empty, corridor) or a Nav2 map YAML path",
+    "map": "map for the laser and the collisions: a name in ballbot_hw_sim/maps (lab, empty, corridor, lab_ramp: the lab on a 4 deg ramp) or a Nav2 map YAML path (optionally with incline, incline_direction)",
     "seed": "seed of the IMU and laser noise; lockstep with the same seed gives identical results",
     "physics_rate": "Hz, fixed RK4 integration rate (multiple of control_rate, divides 1e9)",
     "control_rate": "Hz, rate of sensor messages and command periods",
@@ -85,11 +88,13 @@ DESCRIPTIONS = {
     "friction": "apply the model's ball friction (Coulomb D_c + viscous D_v, eq. 3.6)",
     "coulomb_smoothing": "rad/s, tanh width replacing sign() in the Coulomb friction (numerical; 0 = exact sign)",
     "diagnostics_period": "simulated s between periodic diagnostics messages",
+    "floor.incline": "rad, floor inclined by this (0 to 5 deg = 0.0873): a ramp; 0: the map YAML's incline (flat without)",
+    "floor.incline_direction": "rad, map frame: the direction in which the inclined floor rises",
     "initial.x": "m, map frame, initial ball centre x",
     "initial.y": "m, map frame, initial ball centre y",
     "initial.yaw": "rad, map frame, initial heading (drive unit and body)",
-    "initial.roll": "rad, initial body roll",
-    "initial.pitch": "rad, initial body pitch (positive leans towards +x)",
+    "initial.roll": "rad, initial body roll from the vertical",
+    "initial.pitch": "rad, initial body pitch from the vertical (positive leans towards +x)",
     "initial.legs_down": "true: start at rest on the legs; false: start balancing (legs up)",
     "drive.body_reaction": "apply the drive's second-order body-row reaction J_phi^T tau (drive_jacobian_full)",
     "yaw.viscous": "N m s/rad, yaw bearing viscous friction",
@@ -102,10 +107,17 @@ DESCRIPTIONS = {
     "arms.limit_stiffness": "N m/rad, joint-limit stop stiffness",
     "arms.limit_damping": "N m s/rad, joint-limit stop damping",
     "safety.watchdog_timeout": "simulated s without a ball motor command before motors are cut and legs deployed",
+    "safety.command_timeout": "simulated s without a yaw, leg or arm command before that actuator is stopped (zero torque or speed), reported",
     "safety.fall_angle": "rad, body lean from vertical beyond which the robot has fallen (motors off, latched)",
     "disturbance.max_force": "N, largest accepted hw_sim/apply_disturbance force",
     "disturbance.max_duration": "s, longest accepted disturbance",
     "disturbance.max_height": "m, highest accepted disturbance point above the ball centre",
+    "contacts.enabled": "the body and the ball collide with the map's walls and the dynamic obstacles (spring-damper with friction; hw_sim/contacts)",
+    "contacts.stiffness": "N/m, obstacle contact spring",
+    "contacts.damping": "N s/m, obstacle contact damper (only while penetrating, never pulling)",
+    "contacts.friction": "Coulomb friction coefficient of the robot on an obstacle",
+    "contacts.friction_smoothing": "m/s, sliding speed at which the friction reaches its Coulomb value",
+    "contacts.margin": "m, obstacles this far beyond touching become contact planes for the control period",
     "imu.orientation_noise": "rad, std of the filtered roll/pitch/yaw",
     "imu.orientation_bias": "rad, bias of roll, pitch, yaw",
     "imu.gyro_noise": "rad/s, std of the body rates",
@@ -132,14 +144,18 @@ VALIDATORS = {
     "control_rate": in_range(10.0, 2000.0), "real_time_factor": in_range(0.01, 100.0),
     "lockstep_timeout": positive, "start_timeout": non_negative, "lockstep_max_rate": non_negative,
     "clock_rate": non_negative, "seed": non_negative, "coulomb_smoothing": non_negative,
-    "diagnostics_period": positive,
+    "diagnostics_period": positive, "floor.incline": in_range(0.0, math.radians(5.0)),
     "yaw.viscous": non_negative, "yaw.coulomb": non_negative, "yaw.smoothing": positive,
     "legs.stiffness": positive, "legs.damping": non_negative, "legs.switch_travel": non_negative,
     "legs.deploy_speed": positive, "arms.limit_stiffness": non_negative,
     "arms.limit_damping": non_negative, "safety.watchdog_timeout": positive,
+    "safety.command_timeout": positive,
     "safety.fall_angle": lambda v: True if 0 < v < math.pi / 2 else "must be in (0, pi/2)",
     "disturbance.max_force": positive, "disturbance.max_duration": positive,
     "disturbance.max_height": positive,
+    "contacts.stiffness": positive, "contacts.damping": non_negative,
+    "contacts.friction": non_negative, "contacts.friction_smoothing": positive,
+    "contacts.margin": non_negative,
     "imu.orientation_noise": non_negative, "imu.orientation_bias": length(3),
     "imu.gyro_noise": non_negative, "imu.gyro_bias": length(3), "imu.accel_noise": non_negative,
     "imu.accel_bias": length(3),
@@ -201,8 +217,10 @@ class HwSimNode(BallbotNode):
         self.pub_odom = self.create_publisher(Odometry, "ground_truth/odom", qos.CONTROL)
         self.pub_truth = self.create_publisher(BallbotState, "ground_truth/state", qos.CONTROL)
         self.pub_push = self.create_publisher(WrenchStamped, "hw_sim/disturbance", 10)
+        self.pub_contacts = self.create_publisher(Contacts, "hw_sim/contacts", 10)
         self.pub_diag = self.create_publisher(DiagnosticArray, "diagnostics", 10)
-        self.create_subscription(BallMotorCommand, "ball_motor_cmd", self._on_ball, qos.CONTROL)
+        self.create_subscription(BallMotorCommand, "ball_motor_cmd", self._on_ball, qos.CONTROL,
+                                 on_rejected=self._on_ball_rejected)
         self.create_subscription(YawCommand, "yaw_cmd", self._on_yaw, qos.CONTROL)
         self.create_subscription(LegCommand, "leg_cmd", self._on_legs, qos.CONTROL)
         self.create_subscription(ArmCommand, "arm_cmd", self._on_arms, qos.CONTROL)
@@ -219,6 +237,7 @@ class HwSimNode(BallbotNode):
         self.last_diag_tick = -10**12
         self.last_status = None
         self.pushing = False
+        self.touching = False                # contacts published last tick
         self.started = False                 # time runs (tick 0 answered, or given up)
         self.tick0_sent: float | None = None  # wall time tick 0 was last sent
         self.in_tick = False                 # publishing a tick: commands arrive inside
@@ -244,6 +263,17 @@ class HwSimNode(BallbotNode):
         """A refused command still answers its tick (lockstep goes on with the currents
         held; the watchdog counts only valid commands)."""
         self._count(self.sim.set_ball_currents(list(msg.currents)))
+        self._answered(msg)
+
+    def _on_ball_rejected(self, msg: BallMotorCommand, problem: str) -> None:
+        """A command the input check refused (BallbotNode): counted and reported as
+        refused; it answers its tick unless its stamp is what is wrong."""
+        self.counts["refused"] += 1
+        self.window["error"].append(f"ball_motor_cmd refused: {problem}")
+        if not problem.startswith("header."):
+            self._answered(msg)
+
+    def _answered(self, msg: BallMotorCommand) -> None:
         k = stamp_ns(msg.header.stamp)
         self.ball_cmd_ns = max(self.ball_cmd_ns, k)
         self.latency.answered(k)
@@ -354,9 +384,14 @@ class HwSimNode(BallbotNode):
 
     # -- publishing ---------------------------------------------------------------------
     def _collect_events(self) -> None:
+        """Warnings and errors go to diagnostics; contacts and a fall are also logged."""
         for level, text in self.sim.take_events():
             if level in self.window:
                 self.window[level].append(text)
+            if level == "info":
+                self.get_logger().info(text)
+            elif text.startswith("fallen"):
+                self.get_logger().error(text)
 
     def _publish_tick(self) -> None:
         """The tick's status (if changed), sensors, then what observers take."""
@@ -393,6 +428,7 @@ class HwSimNode(BallbotNode):
         if m.scan is not None:
             self._publish_scan(stamp, m.scan)
         self._publish_push(stamp)
+        self._publish_contacts(stamp)
         period_ticks = int(round(self.p["diagnostics_period"] * sim.control_rate))
         if changed or self.window["error"] or m.tick - self.last_diag_tick >= period_ticks:
             self._publish_diagnostics(stamp)
@@ -462,10 +498,13 @@ class HwSimNode(BallbotNode):
         msg.header.stamp = stamp
         errors, warns = self.window["error"], self.window["warn"]
         cmd = DiagnosticStatus(name="hw_sim: commands", hardware_id="ballbot_sim")
-        cmd_errors = [e for e in errors if "refused" in e]
+        cmd_errors = [e for e in errors if "refused" in e or "silent" in e]
         cmd_warns = [w for w in warns if "saturated" in w]
+        rejected = self.rejection_summary()
         if cmd_errors:
             cmd.level, cmd.message = DiagnosticStatus.ERROR, cmd_errors[-1]
+        elif rejected:
+            cmd.level, cmd.message = DiagnosticStatus.WARN, f"inputs rejected: {rejected}"
         elif cmd_warns:
             cmd.level, cmd.message = DiagnosticStatus.WARN, cmd_warns[-1]
         else:
@@ -473,7 +512,9 @@ class HwSimNode(BallbotNode):
         cmd.values = [KeyValue(key="refused_total", value=str(self.counts["refused"])),
                       KeyValue(key="saturated_total", value=str(self.counts["saturated"])),
                       KeyValue(key="refused_since_last", value=str(len(cmd_errors))),
-                      KeyValue(key="saturated_since_last", value=str(len(cmd_warns)))]
+                      KeyValue(key="saturated_since_last", value=str(len(cmd_warns))),
+                      KeyValue(key="inputs_rejected_total",
+                               value=str(sum(n for n, _ in self.input_rejections.values())))]
         safety = DiagnosticStatus(name="hw_sim: safety", hardware_id="ballbot_sim")
         status = self.sim.status
         safety_msgs = [e for e in errors if "watchdog" in e or "fallen" in e]
@@ -518,6 +559,22 @@ class HwSimNode(BallbotNode):
             msg.wrench.force.x, msg.wrench.force.y = self.sim.push_force_map
         self.pub_push.publish(msg)
         self.pushing = active
+
+    def _publish_contacts(self, stamp) -> None:
+        """The contacts every control period while touching, one empty message after."""
+        contacts = self.sim.contacts
+        if not contacts and not self.touching:
+            return
+        msg = Contacts()
+        msg.header.stamp, msg.header.frame_id = stamp, "map"
+        for c in contacts:
+            m = Contact(part=c["part"], obstacle=c["obstacle"], penetration=c["penetration"])
+            m.point.x, m.point.y, m.point.z = c["point"]
+            m.normal.x, m.normal.y = c["normal"]
+            m.force.x, m.force.y, m.force.z = c["force"]
+            msg.contacts.append(m)
+        self.pub_contacts.publish(msg)
+        self.touching = bool(contacts)
 
     # -- services -----------------------------------------------------------------------
     def destroy_node(self):
