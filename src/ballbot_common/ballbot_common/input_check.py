@@ -18,7 +18,8 @@ field of every message:
 
 and per topic (``TOPICS``, ``SERVICES``): the accepted ``header.frame_id`` values (an
 empty one means the stream's own frame on the internal streams, never on ``map``,
-``scan``, ``initialpose`` and the goals), the
+``scan`` and ``initialpose``; the goals may come in any frame /tf relates to ``map``,
+which the navigator checks), the
 accepted strings (modes, statuses), sequence sizes, fields that must not be negative.
 The meaning of values within these bounds (a goal in an obstacle, a speed above a
 limit) is the node's part to check.
@@ -237,8 +238,10 @@ TOPICS: dict[str, Rules] = {
     "initialpose": Rules(frames=("map",), max_future=math.inf),
     "/tf": Rules(),
     "/tf_static": Rules(max_future=math.inf),
-    "goal_pose": Rules(frames=("map",), max_future=math.inf),
-    "surveillance_goals": Rules(frames=("map",), max_future=math.inf),
+    # goals in any frame: the navigator moves them into map through /tf or refuses
+    # them (an empty frame too) with the reason in navigator/status
+    "goal_pose": Rules(max_future=math.inf),
+    "surveillance_goals": Rules(max_future=math.inf),
 }
 
 #: per service (relative name) the rules for its request

@@ -223,8 +223,10 @@ class NavigatorNode(BallbotNode):
         self.pub_plan = self.create_publisher(Path, "plan", qos.LATCHED)
         self.pub_markers = self.create_publisher(MarkerArray, "policy_markers", qos.LATCHED)
         self.pub_diag = self.create_publisher(DiagnosticArray, "diagnostics", 10)
-        self.create_subscription(PoseStamped, "goal_pose", self._on_goal_pose, 10)
-        self.create_subscription(PoseArray, "surveillance_goals", self._on_surveillance, 10)
+        self.create_subscription(PoseStamped, "goal_pose", self._on_goal_pose, 10,
+                                 on_rejected=self._on_bad_goal)
+        self.create_subscription(PoseArray, "surveillance_goals", self._on_surveillance, 10,
+                                 on_rejected=self._on_bad_goal)
         self.create_subscription(OccupancyGrid, "map", self._on_map, qos.LATCHED)
         self.create_subscription(LaserScan, "scan", self._on_scan, qos.SENSOR)
         self.create_subscription(BallbotState, "ballbot_state", self._on_state, qos.CONTROL)
@@ -455,6 +457,12 @@ class NavigatorNode(BallbotNode):
     def _on_goal_pose(self, msg: PoseStamped) -> None:
         self._submit("point", msg, None)
 
+    def _on_bad_goal(self, msg, problem: str) -> None:
+        """A goal the input check refused (NaN, inf, absurd values, a bad stamp)."""
+        self.stats["goals"] += 1
+        reason = "wrong_frame" if problem.startswith("header.frame_id") else "not_finite"
+        self._reject(GoalError(reason, f"the goal has a bad value: {problem}"))
+
     def _on_surveillance(self, msg: PoseArray) -> None:
         if not msg.poses:
             if self.core is not None:
@@ -511,7 +519,10 @@ class NavigatorNode(BallbotNode):
     def _goal_in_map(self, kind: str, msg):
         """(x, y, yaw) (a PoseStamped) or (K, 3) (a PoseArray) in the map frame."""
         poses = [msg.pose] if kind == "point" else list(msg.poses)
-        frame = msg.header.frame_id.strip() or self.frames[0]
+        frame = msg.header.frame_id.strip()
+        if not frame:
+            raise GoalError("wrong_frame", f"the goal has no header.frame_id (give it in "
+                                           f"{self.frames[0]!r})")
         values = [(p.position.x, p.position.y, p.position.z, p.orientation.x, p.orientation.y,
                    p.orientation.z, p.orientation.w) for p in poses]
         if not np.all(np.isfinite(values)):
