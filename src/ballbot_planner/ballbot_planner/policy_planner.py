@@ -24,7 +24,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .instantiation import LibraryConfig, PolicyLibrary, instantiate, planner_config
+from .instantiation import (CoverageConfig, LibraryConfig, PolicyLibrary, instantiate,
+                            instantiate_to_coverage, planner_config)
 from .occupancy import CellChange, LaserHysteresis, ScanOccupancy
 from .policy_graph import (GoalError, PolicyGraph, PolicyTree, RepairResult, Replanner,
                            SurveillancePlan, build_graph, build_tree, check_goal_state,
@@ -52,12 +53,15 @@ class PolicyPlanner:
     """Library, graph, trees and laser grid for one palette on one map (module doc)."""
 
     def __init__(self, palette, grid, library_config: LibraryConfig, hysteresis: LaserHysteresis,
-                 cost: str = "time", spacing: float | None = None, repair: str = "thesis"):
+                 cost: str = "time", spacing: float | None = None, repair: str = "thesis",
+                 static_margin: float = 0.0, library: PolicyLibrary | None = None):
         t0 = time.perf_counter()
-        self.library: PolicyLibrary = instantiate(palette, grid, library_config, spacing)
+        self.library: PolicyLibrary = library if library is not None else \
+            instantiate(palette, grid, library_config, spacing)
+        self.coverage_history: list[dict] = []
         self.graph: PolicyGraph = build_graph(self.library)
         self.build_seconds = time.perf_counter() - t0
-        self.laser = ScanOccupancy(self.library.grid, hysteresis)
+        self.laser = ScanOccupancy(self.library.grid, hysteresis, static_margin)
         self.cost = cost
         if repair not in Replanner.METHODS:
             raise ValueError(f"repair must be one of {Replanner.METHODS}, got {repair!r}")
@@ -65,21 +69,38 @@ class PolicyPlanner:
         self.blocked = np.zeros(self.library.size, np.int32)
         self.replanners: list[Replanner] = []
         self.surveillance: SurveillancePlan | None = None
+        self.trees_built = 0                 # base trees built for goals so far
 
     @staticmethod
     def configuration(**library_overrides) -> dict:
         """Constructor keywords from navigator.yaml and the robot: ``library_config``,
-        ``hysteresis``, ``cost`` and ``repair``."""
+        ``hysteresis``, ``static_margin``, ``cost`` and ``repair``."""
         p = planner_config()
         rule = LaserHysteresis(**{k: int(p[f"laser_grid.{k}"]) for k in (
             "hit_weight", "miss_weight", "occupied_level", "free_level", "max_level")})
         return {"library_config": LibraryConfig.from_config(p, **library_overrides),
-                "hysteresis": rule, "cost": str(p["tree.cost"]), "repair": str(p["tree.repair"])}
+                "hysteresis": rule, "static_margin": float(p["laser_grid.static_margin"]),
+                "cost": str(p["tree.cost"]), "repair": str(p["tree.repair"])}
 
     @classmethod
     def from_config(cls, palette, grid, **library_overrides) -> "PolicyPlanner":
         """With the defaults of navigator.yaml (and the robot's footprint radius)."""
         return cls(palette, grid, **cls.configuration(**library_overrides))
+
+    @classmethod
+    def to_coverage(cls, palette, grid, coverage_config: CoverageConfig | None = None,
+                    **library_overrides) -> "PolicyPlanner":
+        """As ``from_config``, at the spacing the coverage rule of 5.3.1 picks
+        (``instantiate_to_coverage``: d halved until the coverage reaches
+        ``coverage.target`` or ``coverage.max_halvings`` are used); the spacings tried
+        are in ``coverage_history``."""
+        kw = cls.configuration(**library_overrides)
+        t0 = time.perf_counter()
+        library, history = instantiate_to_coverage(palette, grid, kw["library_config"], coverage_config)
+        planner = cls(palette, grid, library=library, **kw)
+        planner.coverage_history = history
+        planner.build_seconds = time.perf_counter() - t0      # the libraries tried and the graph
+        return planner
 
     # -- validity ----------------------------------------------------------------------
     @property
@@ -120,8 +141,22 @@ class PolicyPlanner:
         """Point-to-point goal (x, y) at rest, or a moving trim state (x, y, vx, vy):
         its goal node (a valid trim node, nearest), the base tree on the static map and
         the tree for the current obstacles. GoalError says why a goal is refused."""
-        node = goal_node(self.library, goal, valid=self.valid)
-        base = build_tree(self.graph, node, cost=self.cost)
+        return self.set_goal_node(goal_node(self.library, goal, valid=self.valid))
+
+    def set_goal_node(self, node, root_cost=None) -> PolicyTree:
+        """The trees for goal node(s) ``node`` (chosen by the caller, e.g. the navigator's
+        nearest valid rest node in each copy of the lattice, entered at ``root_cost``):
+        the base tree and the tree for the current obstacles."""
+        nodes = np.atleast_1d(np.asarray(node, np.int64))
+        if not self.valid[nodes].any():
+            raise GoalError("goal_invalid", f"goal node {int(nodes[0])} is invalid (an obstacle covers it)")
+        costs = np.zeros(nodes.size) if root_cost is None else np.asarray(root_cost, float)
+        if self.surveillance is None and len(self.replanners) == 1:
+            base = self.replanners[0].base          # the same goal again: the same trees
+            if np.array_equal(base.roots, nodes) and np.array_equal(base.root_cost, costs):
+                return self.replanners[0].tree
+        base = build_tree(self.graph, nodes, cost=self.cost, root_cost=costs)
+        self.trees_built += 1
         replanner = Replanner(self.graph, base, self.repair)
         replanner.update(self.valid)
         self.replanners = [replanner]
@@ -131,6 +166,7 @@ class PolicyPlanner:
     def set_surveillance(self, goals) -> SurveillancePlan:
         """Cyclic goals (K, 4) through constant-velocity trims; one repaired tree each."""
         plan = SurveillancePlan.build(self.graph, goals, valid=self.valid, cost=self.cost)
+        self.trees_built += len(plan.goal_nodes)
         self.replanners = []
         for k, node in enumerate(plan.goal_nodes):
             replanner = Replanner(self.graph, build_tree(self.graph, node, cost=self.cost), self.repair)

@@ -25,7 +25,7 @@ import math
 import threading
 
 import numpy as np
-from builtin_interfaces.msg import Duration, Time
+from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Path
@@ -36,7 +36,7 @@ from ballbot_common.node_params import declare_from_config
 from ballbot_common.node_main import run
 from ballbot_common.node import BallbotNode
 from ballbot_common import qos
-from ballbot_msgs.msg import BallbotState, ReferencePoint, ReferenceTrajectory, ShapeTrajectory
+from ballbot_msgs.msg import BallbotState, ReferenceTrajectory, ShapeTrajectory
 from ballbot_msgs.srv import PathFile, PlanShapeTrajectory
 
 from ..learn_repeat import LearnedPath, LearnRepeat, PathFileError
@@ -44,6 +44,7 @@ from ..planning_service import PlanningService, ServiceConfig
 from ..reference import ReferenceArrays
 from ..shape_planner import SHAPE_MAPS
 from ..trajectories import Spline, straight_line
+from .messages import reference_trajectory
 
 PACKAGE = "ballbot_planner"
 
@@ -104,11 +105,6 @@ VALIDATORS = {
 PATH_PERIOD = 0.5
 
 
-def _duration(t: float) -> Duration:
-    ns = int(round(t * 1e9))
-    return Duration(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
-
-
 def shape_message(plan) -> ShapeTrajectory:
     return ShapeTrajectory(model=plan.model, shape_names=list(plan.shape_names),
                            time=plan.t.tolist(), values=plan.qs.ravel().tolist(),
@@ -122,19 +118,12 @@ def _time(ns: int) -> Time:
 def reference_message(plan, frame_id: str, stamp=None) -> ReferenceTrajectory:
     """A ``ShapePlan`` (or ``ReferenceArrays``) as a ReferenceTrajectory."""
     ref = plan if isinstance(plan, ReferenceArrays) else ReferenceArrays.from_plan(plan)
-    msg = ReferenceTrajectory()
-    msg.header.frame_id = frame_id
+    msg = reference_trajectory(frame_id, ref.t, ref.position, ref.velocity, ref.acceleration,
+                               ref.body_angles, ref.body_rates, ref.body_accels,
+                               ref.arm_angles if ref.has_arms else None,
+                               ref.arm_rates if ref.has_arms else None)
     if stamp is not None:
         msg.header.stamp = stamp
-    msg.policy.id = -1
-    msg.has_arms = ref.has_arms
-    # one constructor call per point (cheaper than filling a default point field by field)
-    msg.points = [ReferencePoint(time_from_start=_duration(t), position=ref.position[i],
-                                 velocity=ref.velocity[i], acceleration=ref.acceleration[i],
-                                 body_angles=ref.body_angles[i], body_rates=ref.body_rates[i],
-                                 body_accels=ref.body_accels[i], arm_angles=ref.arm_angles[i],
-                                 arm_rates=ref.arm_rates[i])
-                  for i, t in enumerate(ref.t.tolist())]
     return msg
 
 
