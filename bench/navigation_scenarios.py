@@ -25,7 +25,8 @@ jump bounds the jump at every switch. The navigator's own count of the junction 
 * ``disturbance``: on the way to (2, 2) the robot is held and carried away (a sustained
   push of several seconds), then released: it recovers (domain exits, backup) and
   arrives.
-* ``surveillance``: four goals around an obstacle, five loops completed.
+* ``surveillance``: four goals on a loop round both obstacles (the gap between them is
+  narrower than a policy needs), five loops completed.
 * ``replanning``: a new static obstacle on the route and a moving one that stops at three
   positions in turn; the laser sees them, the trees are repaired (replanning time inside
   the node: its diagnostics), the robot avoids both and arrives.
@@ -170,6 +171,11 @@ def point_to_point(starts) -> list[dict]:
             if k:
                 run.reset(*start)
                 run.advance(run.now() + 2.0)
+                # a goal sent before the localized pose has moved would be "reached" at once
+                far = math.dist(start, GOAL)
+                run.wait_until(lambda: (s := run.status()) is not None
+                               and abs(s.distance_remaining - far) < 0.1, 20.0,
+                               f"the navigator's pose at the new start {start}")
             state, t0, t1 = _go(run, GOAL)
             recs, track = _judge(run, f"p2p.start{k}", "lab", t0, t1, GOAL)
             records += recs + [_rec(f"p2p.start{k}.succeeded", state == "succeeded", "bool", 1,
@@ -227,12 +233,14 @@ def disturbance() -> list[dict]:
                    _rec("disturbance.recovering_seen", recovering, "bool", None, "higher")]
 
 
-SURVEILLANCE = [(2.5, 0.5, 0.0), (3.0, 1.5, math.pi / 2), (2.0, 2.0, math.pi), (1.5, 1.0, -math.pi / 2)]
+#: cruise pass-through goals on a loop round both boxes: the gap between the boxes (0.71 m
+#: diagonally) is narrower than a policy's D' plus the footprint (2 x 0.44 m)
+SURVEILLANCE = [(2.0, 0.5, 0.0), (3.0, 2.0, math.pi / 2), (1.5, 3.0, math.pi), (0.5, 1.5, -math.pi / 2)]
 
 
 def surveillance(loops: int = 5) -> list[dict]:
     from ballbot_bringup.navigation_run import NavigationRun
-    with NavigationRun("lab", start=(1.5, 0.5, 0.0)) as run:
+    with NavigationRun("lab", start=(0.5, 0.5, 0.0)) as run:
         run.wait_started()
         run.wait_navigator()
         t0 = run.now()
@@ -248,7 +256,7 @@ def surveillance(loops: int = 5) -> list[dict]:
         recs += _nav_records(run, "surveillance")
         run.patrol([])
     track["label"] = f"{done} loops"
-    _plot("surveillance", "lab", [track], title="surveillance: four goals around an obstacle")
+    _plot("surveillance", "lab", [track], title="surveillance: four goals around both obstacles")
     return recs + [_rec("surveillance.loops", done, "count", loops, "higher")]
 
 
@@ -267,6 +275,13 @@ def replanning() -> list[dict]:
         moves = [(2.9, 1.2), (3.0, 1.7), (2.6, 2.1)]               # a person stepping about
         for k, (x, y) in enumerate(moves):
             run.advance(run.now() + 3.0)
+            # a person steps where the robot is not: an obstacle that appears on the
+            # robot would be a collision no planner could avoid
+            for _ in range(20):
+                here = run.rec.truth[-1]
+                if math.hypot(here.x - x, here.y - y) > 0.15 + 0.184 + 0.3:
+                    break
+                run.advance(run.now() + 0.5)
             mover = Circle("person", x, y, 0.15, t0=run.now())
             run.set_obstacles([static, mover])
             circles.append(mover)
@@ -341,14 +356,23 @@ def bad_goals() -> list[dict]:
     return records
 
 
+def _scenario(name: str, function, *args) -> list[dict]:
+    """The scenario's records; one that raised (a timeout, a refused goal) is reported
+    as failed with the reason, and the next scenario runs."""
+    try:
+        return function(*args)
+    except Exception as exc:           # noqa: BLE001 - every failure is a figure here
+        return [_rec(f"{name}.succeeded", 0, "bool", 1, "higher", f"{type(exc).__name__}: {exc}")]
+
+
 def run(quick: bool = False) -> list[dict]:
     t0 = time.monotonic()
-    records = point_to_point(STARTS[:1] if quick else STARTS)
+    records = _scenario("p2p", point_to_point, STARTS[:1] if quick else STARTS)
     if not quick:
-        records += fast_straight()
-        records += disturbance()
-        records += surveillance()
-        records += replanning()
-    records += bad_goals()
+        records += _scenario("fast", fast_straight)
+        records += _scenario("disturbance", disturbance)
+        records += _scenario("surveillance", surveillance)
+        records += _scenario("replanning", replanning)
+    records += _scenario("bad_goals", bad_goals)
     records.append(_rec("wall_s", time.monotonic() - t0, "s", note="the whole benchmark, loaded machine"))
     return records

@@ -29,7 +29,7 @@ import numpy as np
 def _batch(palette, n: int):
     from ballbot_planner.verification import draw_starts
 
-    names = ["cruise_slow", "start_slow", "turn_left_slow_tight", "stop_medium"]
+    names = ["cruise_slow", "start_medium", "turn_left_slow_tight", "stop_medium"]
     jobs = []
     for j in range(n):
         i = palette.index(names[j % len(names)])

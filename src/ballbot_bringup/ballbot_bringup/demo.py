@@ -202,7 +202,7 @@ def _sec(stamp) -> float:
 GOAL = (3.0, 2.5)
 PUSH = (0.0, 50.0, 0.2)              # N, N, s: a shove across the first leg
 OBSTACLE_RADIUS = 0.12               # m, the obstacle dropped on the route
-OBSTACLE_AHEAD = 1.1                 # m along the plan ahead of the robot
+OBSTACLE_AHEAD = 2.4                 # m along the plan ahead of the robot: beyond the running policy, so the tree is repaired and the plan changes gracefully
 
 
 def run_demo(out_dir: Path, summary: dict, echo=None) -> dict:

@@ -41,11 +41,12 @@ NS = 1_000_000_000
 
 def make_supervisor(palette, grid, params: dict | None = None, model: str = "ballbot_3d"):
     """(PolicyPlanner, Supervisor) for ``palette`` on ``grid`` with navigator.yaml's
-    parameters (``params`` overrides, flattened names)."""
+    parameters (``params`` overrides, flattened names); the library at the spacing the
+    coverage rule picks, as the navigator node builds it."""
     from ballbot_dynamics import load_model
     from ballbot_planner.shape_planner import ShapePlanner
     p = {**planner_config(), **(params or {})}
-    planner = PolicyPlanner.from_config(palette, grid)
+    planner = PolicyPlanner.to_coverage(palette, grid)
     connect = ConnectConfig.from_params(p)
     shape = ShapePlanner(load_model(model), sample_period=connect.sample_period)
     return planner, Supervisor(planner, ConnectionPlanner(shape, connect), SupervisorConfig.from_params(p))

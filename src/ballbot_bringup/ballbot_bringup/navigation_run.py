@@ -218,16 +218,19 @@ class NavigationRun(GraphRun):
 
     def wait_result(self, seen: int, goal, sim_timeout: float) -> str:
         """The final state (succeeded / failed) of the goal at ``goal`` (x, y) published
-        after ``seen`` statuses."""
-        def done():
+        after ``seen`` statuses. Only a final state after the goal was taken up counts:
+        the status of an earlier goal at the same place may still be repeated."""
+        def final():
+            active = False
             for _, s in self.statuses_since(seen):
                 mine = math.dist((s.goal.pose.position.x, s.goal.pose.position.y), goal) < 1e-6
-                if mine and s.state in ("succeeded", "failed"):
-                    return True
-            return False
-        self.wait_until(done, sim_timeout, f"goal {goal}")
-        return next(s.state for _, s in reversed(self.statuses_since(seen))
-                    if s.state in ("succeeded", "failed"))
+                if mine and s.state in ("planning", "executing", "recovering"):
+                    active = True
+                elif active and mine and s.state in ("succeeded", "failed"):
+                    return s.state
+            return None
+        self.wait_until(lambda: final() is not None, sim_timeout, f"goal {goal}")
+        return final()
 
     def navigator_diagnostics(self) -> dict:
         return dict(self.rec.diagnostics.get("navigator", {}))

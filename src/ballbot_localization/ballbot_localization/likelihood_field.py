@@ -16,6 +16,17 @@ Unknown cells and the outside of the map are at ``max_distance`` (about z_rand).
 
 Beams with no return (beyond ``range_max``, non-finite) or below ``range_min`` do not
 enter; ``max_beams`` evenly spaced returned beams are used per scan.
+
+Beam skipping (as AMCL's ``do_beamskip``): a beam that ends farther than
+``beam_skip_distance`` from every mapped surface for most particles (fewer than
+``beam_skip_threshold`` of them agree with the map) sees something the map does not
+hold, a person or a dropped box; it is left out of every particle's likelihood, so an
+unmapped obstacle can not pull the particles onto a mapped surface it resembles. If
+more than ``beam_skip_error_threshold`` of the beams would be skipped, the filter is
+lost rather than the world changed, and every beam counts. Skipping needs a filter that
+knows roughly where it is: while the particles spread wider than
+``beam_skip_max_spread`` (a global localization) every beam counts, or the hypotheses
+far from the truth would vote the true pose's beams away.
 """
 from __future__ import annotations
 
@@ -37,12 +48,20 @@ class LaserModel:
     z_rand: float = 0.1          # weight of the uniform component over [0, range_max]
     max_distance: float = 1.0    # m, distances beyond count as this far
     max_beams: int = 60          # beams used per scan
+    beam_skip_distance: float = 0.0         # m; 0: no beam skipping
+    beam_skip_threshold: float = 0.3        # share of particles that must agree with the map
+    beam_skip_error_threshold: float = 0.9  # share of skipped beams above which none is
+    beam_skip_max_spread: float = 0.5       # m, particle spread above which none is
 
     def __post_init__(self):
         if not (self.sigma_hit > 0 and self.max_distance > 0 and self.max_beams >= 2):
             raise ValueError("laser model: sigma_hit and max_distance must be > 0, max_beams >= 2")
         if not (self.z_hit >= 0 and self.z_rand > 0):
             raise ValueError("laser model: z_hit must be >= 0 and z_rand > 0")
+        if not (self.beam_skip_distance >= 0 and 0 <= self.beam_skip_threshold <= 1
+                and 0 <= self.beam_skip_error_threshold <= 1 and self.beam_skip_max_spread > 0):
+            raise ValueError("laser model: beam_skip_distance must be >= 0, the beam-skip "
+                             "thresholds in [0, 1], beam_skip_max_spread > 0")
 
 
 @dataclass(frozen=True)
@@ -120,10 +139,41 @@ class LikelihoodField:
                        range_max: float) -> np.ndarray:
         """Sum over beams of log p(z) for each particle pose (N, 3) [x, y, yaw] in the map,
         the beam endpoints (B, 2) given in the particle's base frame."""
+        return self.scan_log_likelihood(poses, endpoints, range_max)[0]
+
+    def scan_log_likelihood(self, poses: np.ndarray, endpoints: np.ndarray, range_max: float,
+                            weights: np.ndarray | None = None) -> tuple[np.ndarray, int]:
+        """(log_likelihood (N,), beams used): the sum over the beams that beam skipping
+        keeps (module doc); ``weights`` (N,) of the particles give their spread (equal
+        weights if None)."""
         if endpoints.size == 0:
-            return np.zeros(len(poses))
+            return np.zeros(len(poses)), 0
         c, s = np.cos(poses[:, 2:3]), np.sin(poses[:, 2:3])
         ex, ey = endpoints[None, :, 0], endpoints[None, :, 1]
         wx = poses[:, 0:1] + c * ex - s * ey
         wy = poses[:, 1:2] + s * ex + c * ey
-        return self.beam_log_likelihood(self.distance_at(wx, wy), range_max).sum(axis=1)
+        d = self.distance_at(wx, wy)
+        ll = self.beam_log_likelihood(d, range_max)
+        keep = self.kept_beams(d) if self._spread(poses, weights) <= self.model.beam_skip_max_spread \
+            else np.ones(len(endpoints), dtype=bool)
+        return ll[:, keep].sum(axis=1), int(keep.sum())
+
+    @staticmethod
+    def _spread(poses: np.ndarray, weights: np.ndarray | None) -> float:
+        """RMS distance (m) of the particles from their weighted mean position."""
+        w = np.full(len(poses), 1.0 / len(poses)) if weights is None else weights
+        mean = w @ poses[:, :2]
+        return float(np.sqrt(w @ np.sum((poses[:, :2] - mean) ** 2, axis=1)))
+
+    def kept_beams(self, d: np.ndarray) -> np.ndarray:
+        """(B,) bool: the beams that enter, from their signed distances ``d`` (N, B) (m)
+        at every particle."""
+        m = self.model
+        keep = np.ones(d.shape[1], dtype=bool)
+        if m.beam_skip_distance <= 0.0 or len(d) == 0:
+            return keep
+        agree = np.mean(np.abs(d) < m.beam_skip_distance, axis=0)
+        keep = agree >= m.beam_skip_threshold
+        if np.mean(~keep) > m.beam_skip_error_threshold:
+            keep[:] = True
+        return keep

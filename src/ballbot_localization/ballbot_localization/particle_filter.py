@@ -121,6 +121,7 @@ class ParticleFilter:
         self.weights = np.zeros(0)
         self.w_slow = self.w_fast = 0.0
         self.last_fit = math.nan
+        self.last_beams_skipped = 0
 
     # ------------------------------------------------------------------ initialization
     def _set(self, poses: np.ndarray) -> None:
@@ -170,10 +171,11 @@ class ParticleFilter:
         laser's ``range_max`` in m); returns the scan's fit (see module docstring)."""
         if self.count == 0 or len(endpoints) == 0:
             return math.nan
-        ll = self.field.log_likelihood(self.poses, endpoints, range_max)
+        ll, used = self.field.scan_log_likelihood(self.poses, endpoints, range_max, self.weights)
+        self.last_beams_skipped = len(endpoints) - used
         w = self.weights * np.exp(ll - ll.max())
         self.weights = w / w.sum()
-        fit = float(np.dot(self.weights, np.exp(ll / len(endpoints))))
+        fit = float(np.dot(self.weights, np.exp(ll / max(used, 1))))
         cfg = self.config
         if self.w_slow == 0.0:
             self.w_slow = self.w_fast = fit

@@ -27,6 +27,10 @@ localizer:
       z_hit: 0.9                 # weight of the hit component
       z_rand: 0.1                # weight of the uniform random reading
       max_distance: 1.0          # m, distance to an obstacle beyond which a beam counts as this far
+      beam_skip_distance: 0.15   # m (3 sigma_hit): a beam this far from every mapped surface for most particles sees an unmapped obstacle and is skipped (0: off)
+      beam_skip_threshold: 0.3   # share of particles that must find a beam near a mapped surface for it to count
+      beam_skip_error_threshold: 0.9   # share of skipped beams above which every beam counts (lost, not a changed world)
+      beam_skip_max_spread: 0.5  # m, RMS spread of the particles above which every beam counts (a global localization)
       use_tf: true               # true: the laser's pose in base_frame from /tf at each scan (follows the body tilt); false: the fixed pose below
       fixed_x: 0.2               # m, laser in base_frame when use_tf is false (or /tf has none yet)
       fixed_y: 0.0

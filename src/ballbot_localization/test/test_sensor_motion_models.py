@@ -87,3 +87,52 @@ def test_motion_noise_has_the_configured_spread():
     assert np.std(out[:, 2]) == pytest.approx(0.03, rel=0.05)
     with pytest.raises(ValueError):
         OdometryNoise(translation_per_m=-0.1)
+
+
+def test_beams_on_an_unmapped_obstacle_are_skipped(lab):
+    """A box dropped where the map has none (as the demo does): the beams that end on it
+    are far from every mapped surface for the particles about the robot, so they leave
+    the likelihood; the beams on the walls stay."""
+    import dataclasses
+    from loc_support import LabLaser
+    m, grid = lab
+    data = np.array(m.data, copy=True)
+    rows, cols = np.indices(data.shape)
+    cx = m.origin[0] + (cols + 0.5) * m.resolution
+    cy = m.origin[1] + (rows + 0.5) * m.resolution
+    data[np.hypot(cx - 3.0, cy - 1.15) < 0.15] = 100
+    seen = LabLaser(dataclasses.replace(m, data=data))
+    truth = np.array([2.2, 0.52, 0.0])
+    scan = seen.scan(truth)
+    ends = beam_endpoints(scan, (LASER_FORWARD, 0.0, 0.0), 60)
+    rng = np.random.default_rng(0)
+    particles = truth + rng.normal(0.0, [0.05, 0.05, 0.03], (500, 3))
+    field = LikelihoodField(grid, LaserModel(beam_skip_distance=0.15))
+    c, s = math.cos(truth[2]), math.sin(truth[2])
+    world = truth[:2] + ends @ np.array([[c, s], [-s, c]])
+    on_box = np.hypot(world[:, 0] - 3.0, world[:, 1] - 1.15) < 0.25
+    assert on_box.sum() >= 2
+    wx = particles[:, 0:1] + np.cos(particles[:, 2:3]) * ends[:, 0] - np.sin(particles[:, 2:3]) * ends[:, 1]
+    wy = particles[:, 1:2] + np.sin(particles[:, 2:3]) * ends[:, 0] + np.cos(particles[:, 2:3]) * ends[:, 1]
+    keep = field.kept_beams(field.distance_at(wx, wy))
+    assert not keep[on_box].any() and keep[~on_box].mean() > 0.9
+    ll, used = field.scan_log_likelihood(particles, ends, scan.range_max)
+    assert used == keep.sum() and ll.shape == (500,)
+    # off, every beam counts
+    off = LikelihoodField(grid, LaserModel())
+    assert off.scan_log_likelihood(particles, ends, scan.range_max)[1] == len(ends)
+
+
+def test_no_beam_is_skipped_while_the_particles_are_spread(lab, lab_laser):
+    """A global localization: the hypotheses far from the truth must not vote the true
+    pose's beams away."""
+    _, grid = lab
+    truth = np.array([0.8, 0.7, 0.4])
+    ends = beam_endpoints(lab_laser.scan(truth), (LASER_FORWARD, 0.0, 0.0), 60)
+    rng = np.random.default_rng(1)
+    spread = np.column_stack([rng.uniform(0.2, 3.3, 2000), rng.uniform(0.2, 3.3, 2000),
+                              rng.uniform(-math.pi, math.pi, 2000)])
+    field = LikelihoodField(grid, LaserModel(beam_skip_distance=0.15))
+    assert field.scan_log_likelihood(spread, ends, 5.6)[1] == len(ends)
+    near = truth + rng.normal(0.0, [0.02, 0.02, 0.01], (500, 3))
+    assert field.scan_log_likelihood(near, ends, 5.6)[1] == len(ends)   # the map explains them all

@@ -24,7 +24,7 @@ primitives:
   - {name: cruise_medium, kind: cruise, speed: medium, steps: 4}
   - {name: cruise_fast, kind: cruise, speed: fast, steps: 5}
   # start and stop (natural duration 2 x distance / speed)
-  - {name: start_slow, from: 0, to: slow, steps: [1, 0], duration: 2.0}
+  - {name: start_slow, from: 0, to: slow, steps: [1, 0], duration: 2.5}
   - {name: stop_slow, from: slow, to: 0, steps: [1, 0], duration: 2.0}
   - {name: start_medium, from: 0, to: medium, steps: [3, 0], duration: 3.0}
   - {name: stop_medium, from: medium, to: 0, steps: [3, 0], duration: 3.0}
@@ -38,7 +38,7 @@ primitives:
   - {name: speedup_slow_fast, from: slow, to: fast, steps: [5, 0], duration: 2.86}
   - {name: slowdown_fast_slow, from: fast, to: slow, steps: [5, 0], duration: 2.86}
   # rest to rest repositioning
-  - {name: step_one, from: 0, to: 0, steps: [1, 0], duration: 2.5}
+  - {name: step_one, from: 0, to: 0, steps: [1, 0], duration: 3.0}
   - {name: step_two, from: 0, to: 0, steps: [2, 0], duration: 3.5}
   - {name: step_diagonal, from: 0, to: 0, steps: [1, 1], duration: 3.0}
   - {name: step_knight_left, from: 0, to: 0, steps: [2, 1], duration: 3.8, mirror: step_knight_right}
@@ -50,12 +50,12 @@ primitives:
   - {name: uturn_left_slow, from: slow, to: slow, heading: -x, steps: [0, 2], duration: 3.7, mirror: uturn_right_slow}
   # S-curves (one or two grid steps to the side)
   - {name: scurve_left_slow, from: slow, to: slow, steps: [3, 1], duration: 3.0, mirror: scurve_right_slow}
-  - {name: scurve_left_medium, from: medium, to: medium, steps: [5, 1], duration: 2.5, mirror: scurve_right_medium}
+  - {name: scurve_left_medium, from: medium, to: medium, steps: [6, 1], duration: 3.0, mirror: scurve_right_medium}
   - {name: scurve_left_fast, from: fast, to: fast, steps: [7, 1], duration: 2.8, mirror: scurve_right_fast}
   - {name: scurve2_left_slow, from: slow, to: slow, steps: [4, 2], duration: 4.0, mirror: scurve2_right_slow}
   # curved start and stop
   - {name: start_left_slow, from: 0, to: slow, heading: +y, steps: [1, 1], duration: 2.8, mirror: start_right_slow}
-  - {name: stop_left_slow, from: slow, to: 0, steps: [1, 1], duration: 2.8, mirror: stop_right_slow}
+  - {name: stop_left_slow, from: slow, to: 0, steps: [1, 1], duration: 3.4, mirror: stop_right_slow}
 
 # Domains (5.2.2): hyper-ellipsoids in (x, y, x', y') about the reference,
 # D(t) = {e : e^T U e <= rho(t)^2} with the unit shape U (isotropic in the plane, so a
@@ -63,7 +63,7 @@ primitives:
 # s (S = D(0)) to goal_scale (G = D(t_f)); D'(t) = {e : e^T U' e <= rho(t)^2}, U' = U
 # stretched by the outer factors (domains module doc).
 domains:
-  position_radius: 0.16   # m, half-width of U in x and y (D' = 1.6 x this: the lab map's 0.5 m clearances around its lattice points hold D' plus the footprint)
+  position_radius: 0.16   # m, half-width of U in x and y (D' = 1.6 x this = 0.256 m, plus the 0.184 m footprint: 0.44 m, so D' fits between the lab map's walls and obstacles, 0.5 m from its lattice points)
   velocity_radius: 0.25   # m/s, half-width of U in x' and y'
   correlation: 0.0        # position-velocity correlation of U per axis, in (-1, 1)
   start_scale: 1.0        # s before any shrinking

@@ -131,7 +131,7 @@ def setup(ros):
     map_pub.publish(grid_message(lab_like_map()))
     node = ros.add(NavigatorNode(palette=full_palette(), context=ros.context, parameter_overrides=[
         Parameter("state_source", value="ground_truth"), Parameter("status_rate", value=5.0),
-        Parameter("markers_rate", value=5.0), Parameter("diagnostics_period", value=0.5),
+        Parameter("markers_rate", value=0.5), Parameter("diagnostics_period", value=0.5),
         Parameter("supervisor.rate", value=20.0)]))
     ros.wait_for(lambda: node.core is not None, 30.0, "the policy library")
     robot.navigator = node

@@ -73,6 +73,10 @@ DESCRIPTIONS = {
     "laser.z_hit": "weight of the hit component of the beam likelihood",
     "laser.z_rand": "weight of the uniform random reading",
     "laser.max_distance": "m, distance to an obstacle beyond which a beam counts as this far",
+    "laser.beam_skip_distance": "m: a beam ending farther than this from the map's surfaces for most particles is skipped (0: no skipping)",
+    "laser.beam_skip_threshold": "share of particles that must find a beam near a mapped surface for it to count",
+    "laser.beam_skip_error_threshold": "share of skipped beams above which every beam counts (the filter is lost, not the world changed)",
+    "laser.beam_skip_max_spread": "m, RMS spread of the particles above which every beam counts (a global localization)",
     "laser.use_tf": "true: the laser pose in base_frame from /tf at each scan; false: laser.fixed_*",
     "laser.fixed_x": "m, laser x in base_frame when /tf is not used or has none",
     "laser.fixed_y": "m, laser y in base_frame when /tf is not used or has none",
@@ -108,7 +112,9 @@ VALIDATORS = {
     "particles.resample_threshold": in_unit_interval,
     "laser.max_beams": lambda v: True if v >= 2 else "must be >= 2",
     "laser.sigma_hit": positive, "laser.z_hit": non_negative, "laser.z_rand": positive,
-    "laser.max_distance": positive,
+    "laser.max_distance": positive, "laser.beam_skip_distance": non_negative,
+    "laser.beam_skip_threshold": in_unit_interval, "laser.beam_skip_error_threshold": in_unit_interval,
+    "laser.beam_skip_max_spread": positive,
     "odometry.translation_per_m": non_negative, "odometry.strafe_per_m": non_negative,
     "odometry.translation_per_rad": non_negative, "odometry.rotation_per_rad": non_negative,
     "odometry.rotation_per_m": non_negative, "odometry.max_speed": positive,
@@ -338,7 +344,8 @@ class LocalizerNode(BallbotNode):
                           update_ms_max=f"{np.max(self.update_ms):.2f}")
             self.update_ms = self.update_ms[-50:]
         if pf is not None:
-            values.update(particles=pf.count, n_eff=f"{pf.n_eff:.0f}")
+            values.update(particles=pf.count, n_eff=f"{pf.n_eff:.0f}",
+                          beams_skipped=pf.last_beams_skipped)
         localized = False
         if e is not None:
             sx, sy, syaw = np.sqrt(np.maximum(np.diag(e.covariance), 0.0))
