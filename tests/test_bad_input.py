@@ -25,7 +25,7 @@ import pytest
 ROOT = Path(__file__).resolve().parent.parent
 DOC = ROOT / "docs" / "interfaces.md"
 pytestmark = [pytest.mark.graph]
-ROUNDS = 3
+ROUNDS = 5
 
 
 def test_the_table_and_the_rules_cover_every_node_and_input():

@@ -29,6 +29,9 @@ def test_stopping_the_balance_controller_latches_watchdog_without_flapping(tmp_p
                   log_dir=tmp_path / "logs") as g:
         g.wait_started()
         g.advance(g.now() + 1.0)
+        deadline = time.monotonic() + 20.0     # the start-up is over: balancing, motors on
+        while (g.latest_status, g.latest_mode) != ("ok", "balance") and time.monotonic() < deadline:
+            time.sleep(0.05)
         ok, msg = g.set_mode("velocity")
         assert ok, msg
         g.advance(g.now() + 0.5)

@@ -1,5 +1,6 @@
 """In-process node tests (ros fixture): stamps, safe states, set_mode refusals."""
 import math
+import time
 
 import pytest
 from ballbot_msgs.msg import BallbotState, BallMotorCommand, BodyAngleCommand, LegCommand
@@ -88,6 +89,8 @@ def test_estimator_stamps_and_goes_watchdog_without_imu(ros):
         imu.orientation.y = math.sin(0.01 / 2)
         imu.orientation.w = math.cos(0.01 / 2)
         imu_pub.publish(imu)
+        if k == 1:
+            time.sleep(0.2)      # two topics have no order: odom anchors on the lean of tick 1
         js = JointState()
         js.header.stamp = ns_to_stamp(k * period)
         js.name = ["ball_x", "ball_y", "yaw"]
