@@ -33,6 +33,7 @@ from dataclasses import dataclass, field
 MAX_ABS = 1e9
 MAX_ELEMENTS = 100_000
 MAX_MESSAGES = 10_000
+JOINT_STATE_MAX = 64            # entries of a JointState array
 
 #: the modes a state or the mode topic may carry (ballbot_msgs/BallbotState.MODE_*, and
 #: the teach-and-repeat modes the leg controller may own)
@@ -215,7 +216,10 @@ def _floats(path: str, value, rules: Rules) -> None:
 #: of the stack is listed (tests/test_bad_input.py checks it against docs/interfaces.md)
 TOPICS: dict[str, Rules] = {
     "imu/data": Rules(frames=("imu_link", "")),
-    "joint_states": Rules(frames=("",)),
+    # one entry per joint of the robot description (drive, yaw, legs, arms): a few dozen
+    # at most; a sensor sample of 10^5 would not even cross best-effort DDS whole
+    "joint_states": Rules(frames=("",), sizes={k: (0, JOINT_STATE_MAX) for k in
+                                               ("name", "position", "velocity", "effort")}),
     "hoof_contacts": Rules(frames=("",)),
     "scan": Rules(frames=("laser",), nonfinite_ok=("ranges", "intensities"),
                   non_negative=("range_min", "range_max", "scan_time", "time_increment")),

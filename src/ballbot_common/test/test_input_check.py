@@ -6,7 +6,8 @@ from ballbot_msgs.msg import BallbotState, ReferencePoint, ReferenceTrajectory
 from ballbot_msgs.srv import ApplyDisturbance
 from sensor_msgs.msg import JointState, LaserScan
 
-from ballbot_common.input_check import MAX_ELEMENTS, SERVICES, TOPICS, Rules, check
+from ballbot_common.input_check import (JOINT_STATE_MAX, MAX_ELEMENTS, SERVICES, TOPICS, Rules,
+                                        check)
 
 
 def _state(**fields):
@@ -53,10 +54,13 @@ def test_sequences_durations_and_nested_messages():
     ref.points[2].body_angles[1] = math.nan
     assert check(ref, rules) == "points[2].body_angles[1]: not finite (nan)"
     js = JointState(position=[0.0] * (MAX_ELEMENTS + 1))
-    assert check(js, TOPICS["joint_states"]) == (
+    assert check(js, Rules()) == (
         f"position: {MAX_ELEMENTS + 1} elements, at most {MAX_ELEMENTS} accepted")
     js = JointState(position=[0.0] * 100 + [math.nan])                # the vectorised path
-    assert check(js, TOPICS["joint_states"]) == "position[100]: not finite (nan)"
+    assert check(js, Rules()) == "position[100]: not finite (nan)"
+    js = JointState(position=[0.0] * (JOINT_STATE_MAX + 1))           # a joint per entry
+    assert check(js, TOPICS["joint_states"]) == (
+        f"position: {JOINT_STATE_MAX + 1} elements, at most {JOINT_STATE_MAX} accepted")
 
 
 def test_a_laser_may_report_infinite_ranges_but_nothing_else_non_finite():
