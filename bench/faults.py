@@ -24,13 +24,10 @@ import tempfile
 from pathlib import Path
 
 from ballbot_bringup import faults
-from ballbot_bringup.graph_run import GraphRun
 
 
 def _graph(log_dir):
-    return GraphRun(rate=200.0, lockstep=False, legs_down=False, compose="false",
-                    planner=True, log_dir=log_dir,
-                    node_params={"state_estimator": {"imu_timeout_periods": 60}})
+    return faults.graph(log_dir, planner=True)
 
 
 def run(quick: bool = False) -> list[dict]:

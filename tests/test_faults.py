@@ -22,7 +22,6 @@ import random
 import pytest
 
 from ballbot_bringup import faults
-from ballbot_bringup.graph_run import GraphRun
 
 pytestmark = [pytest.mark.graph, pytest.mark.slow]
 FULL = os.environ.get("BALLBOT_FAULTS_FULL") == "1"
@@ -30,12 +29,8 @@ KILLED = faults.NON_CRITICAL + faults.CRITICAL if FULL else ("outer_loop", "bala
 STALLED = (("outer_loop", "yaw_controller", "leg_controller") if FULL else ("yaw_controller",))
 
 
-def _run(tmp_path):
-    # hw_sim's watchdog as configured (50 ms); the estimator's IMU timeout above what a
-    # loaded 2-core machine delays one DDS delivery by (4 periods by default: 20 ms)
-    return GraphRun(rate=200.0, lockstep=False, legs_down=False, compose="false",
-                    planner=True, log_dir=tmp_path / "logs",
-                    node_params={"state_estimator": {"imu_timeout_periods": 60}})
+def _run(tmp_path, record_states=True):
+    return faults.graph(tmp_path / "logs", record_states=record_states, planner=True)
 
 
 def test_killing_each_node_and_restarting_it(tmp_path):
@@ -54,7 +49,7 @@ def test_killing_each_node_and_restarting_it(tmp_path):
 
 
 def test_a_stalled_node_is_reported(tmp_path):
-    with _run(tmp_path) as g:
+    with _run(tmp_path, record_states=False) as g:
         g.wait_started()
         g.advance(g.now() + 2.0)
         results = []

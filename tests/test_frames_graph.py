@@ -82,9 +82,13 @@ def _navigator_installed() -> bool:
 
 def _start_graph(harness):
     specs, _ = descriptions.describe("sim", {"compose": "false"})
+    # the initial pose known to 2 cm: the robot rests, so the filter hardly moves its
+    # particles, and the frames' agreement with the truth checked below is the frames'
+    # (the filter's accuracy is src/ballbot_localization/test/test_particle_filter.py's)
     extra = {"hw_sim": START, "localizer": {
         "initial_pose.x": START["initial.x"], "initial_pose.y": START["initial.y"],
-        "initial_pose.yaw": START["initial.yaw"]}}
+        "initial_pose.yaw": START["initial.yaw"], "initial_pose.std_xy": 0.02,
+        "initial_pose.std_yaw": 0.02}}
     specs = [descriptions.with_params(s, extra.get(s.name, {})) for s in specs]
     for spec in specs:
         harness.start_command(spec.name, node_argv(spec))

@@ -31,10 +31,25 @@ import time
 
 import numpy as np
 
+#: the estimator's IMU timeout above what a loaded 2-core machine delays one DDS
+#: delivery between processes by (4 periods by default, 20 ms, is for the composed
+#: layout, where the IMU is handed over in-process)
+NODE_PARAMS = {"state_estimator": {"imu_timeout_periods": 60}}
 CRITICAL = ("state_estimator", "balance_controller")
 NON_CRITICAL = ("outer_loop", "yaw_controller", "leg_controller", "shape_planner")
 #: simulated s the observer's view of a status change may lag (clock at 100 Hz, DDS)
 OBSERVER_LAG = 0.03
+
+
+def graph(log_dir=None, record_states: bool = True, **kwargs):
+    """The graph faults are injected into: one process per node, real time at 200 Hz,
+    balancing, hw_sim's watchdog as configured (50 ms). ``record_states=False`` when
+    only statuses and diagnostics are watched (the observer then costs the graph
+    less); ``kwargs`` go to ``GraphRun``."""
+    from .graph_run import GraphRun
+    return GraphRun(rate=200.0, lockstep=False, legs_down=False, compose="false",
+                    log_dir=log_dir, record_states=record_states, node_params=NODE_PARAMS,
+                    **kwargs)
 
 
 def _lean_deg(a) -> np.ndarray:
@@ -135,11 +150,18 @@ def stall(g, name: str, seconds: float = 1.0) -> dict:
         time.sleep(seconds)
     finally:
         os.kill(pid, signal.SIGCONT)
-    time.sleep(2.5)                     # the next diagnostics of every node (1 s periods)
-    reports = [(t, n, lvl, msg) for t, n, lvl, msg in g.rec.diagnostic_log[n_diag:] if lvl >= 1]
-    status = [s for _, s in g.rec.status[n_status:]]
-    return {"node": name, "t_stop": t0, "reports": reports, "status": status,
-            "status_after": g.latest_status}
+
+    def result():
+        reports = [(t, n, lvl, msg) for t, n, lvl, msg in g.rec.diagnostic_log[n_diag:]
+                   if lvl >= 1]
+        status = [s for _, s in g.rec.status[n_status:]]
+        return {"node": name, "t_stop": t0, "reports": reports, "status": status,
+                "status_after": g.latest_status}
+
+    # the next diagnostics of every node (1 s periods), later on a loaded machine
+    w0 = time.monotonic()
+    _wait(lambda: time.monotonic() - w0 > 2.5 and detected(result()) is not None, 8.0, 0.1)
+    return result()
 
 
 def detected(result: dict) -> str | None:
@@ -159,10 +181,8 @@ def detected(result: dict) -> str | None:
 def start_order(order: list[str], gap: float = 0.3, log_dir=None) -> dict:
     """Start the per-process graph in ``order`` (``gap`` s apart): does it come up and
     balance?"""
-    from .graph_run import GraphRun
     w0 = time.monotonic()
-    with GraphRun(rate=200.0, lockstep=False, legs_down=False, compose="false",
-                  record_states=False, start_order=order, start_gap=gap, log_dir=log_dir) as g:
+    with graph(log_dir, record_states=False, start_order=order, start_gap=gap) as g:
         try:
             g.wait_started(timeout=90.0)
         except TimeoutError as exc:

@@ -30,8 +30,10 @@ the same on any machine, and computes what ``ballbot_control.stack.ControlStack`
 computes. The message also goes through DDS when someone outside the process listens
 (a recorder, ``ros2 topic echo``, another process), and always on a transient-local
 topic (late joiners need DDS's history); the process's own subscriptions then ignore
-that DDS copy. A topic that also has a publisher outside the process goes through DDS
-only, so every subscription gets each message exactly once. Rules, as in rclcpp:
+that DDS copy. A topic that also has a publisher outside the process (a user's
+``ros2 topic pub``) still hands the process's own messages over in-process, at the
+same latency: its subscriptions then take from DDS what no recent in-process message
+equals (the outsider's), so every subscription gets each message exactly once. Rules, as in rclcpp:
 callbacks treat received messages as read-only, and a publisher does not modify a
 message after publishing it. QoS: a best-effort publisher does not reach a reliable
 subscription, a volatile one not a transient-local one (as in DDS). Subscriptions with
@@ -39,6 +41,7 @@ subscription, a volatile one not a transient-local one (as in DDS). Subscription
 """
 from __future__ import annotations
 
+import collections
 import copy
 import inspect
 import math
@@ -64,6 +67,9 @@ WAIT_TIMEOUT = 20.0                  # s the first publish waits for the recorde
 #: every reader has acknowledged it; 1000 is 5 s of a 200 Hz topic
 RECORDING_DEPTH = 1000
 FOREIGN_CHECK_PERIOD = 0.5           # s between graph queries for outside publishers
+#: in-process messages per topic that a DDS copy is compared with while the topic has
+#: a publisher outside the process: 1.3 s of a 200 Hz topic, beyond any DDS delay
+RECENT_LOCAL = 256
 REJECTION_LOG_PERIOD = 5.0           # s between log lines of one kind of rejected input
 _NUMBER = re.compile(r"\d+(\.\d+)?(e[+-]?\d+)?")  # a reason without its numbers: its kind
 _REGISTRIES: "weakref.WeakKeyDictionary" = weakref.WeakKeyDictionary()
@@ -91,6 +97,7 @@ class LocalTopics:
         self.subs: dict[str, list[_LocalSub]] = {}
         self.publishers: dict[str, int] = {}
         self._foreign: dict[str, tuple[float, bool]] = {}
+        self._recent: dict[str, collections.deque] = {}
         self.delivered = 0                   # messages handed over in-process
 
     @classmethod
@@ -125,10 +132,23 @@ class LocalTopics:
             checked = self._foreign[topic] = (now, foreign)
         return checked[1]
 
-    def is_local_copy(self, node, topic: str) -> bool:
-        """A DDS message on ``topic`` that this process's subscriptions already got
-        in-process: the topic's publishers are all here."""
-        return self.publishers.get(topic, 0) > 0 and not self.foreign_publishers(node, topic)
+    def handed_over(self, topic: str, msg) -> None:
+        """Remember ``msg``, just delivered in-process, to recognize its DDS copy."""
+        recent = self._recent.get(topic)
+        if recent is None:
+            recent = self._recent[topic] = collections.deque(maxlen=RECENT_LOCAL)
+        recent.append(msg)
+
+    def is_local_copy(self, node, topic: str, msg) -> bool:
+        """Whether ``msg``, taken from DDS on ``topic``, is one this process's
+        subscriptions already got in-process: every one is while the topic's publishers
+        are all here; with one outside, those equal to a recent in-process message."""
+        if self.publishers.get(topic, 0) == 0:
+            return False
+        if not self.foreign_publishers(node, topic):
+            return True
+        recent = tuple(self._recent.get(topic, ()))      # one GIL-held copy: publishers of other threads append
+        return any(msg == m for m in reversed(recent))
 
 
 def _recording_profile(profile):
@@ -179,13 +199,12 @@ class _Publisher:
             self._wait_for = ""
         topics = self._node.local_topics
         local = topics.receivers(self.topic, self.msg_type, self.reliable, self.latched)
-        if local and topics.foreign_publishers(self._node, self.topic):
-            local = []                        # every subscription takes it from DDS
         if not local or self.latched or self._pub.get_subscription_count() > len(local):
             self._pub.publish(msg)            # someone outside the process (or history)
         self.count += 1
         if local:
             topics.delivered += 1
+            topics.handed_over(self.topic, msg)
             for entry in local:
                 entry.callback(msg)
 
@@ -285,7 +304,7 @@ class BallbotNode(Node):
         rule_name = topic
 
         def from_dds(msg):
-            if topics.is_local_copy(self, name_holder[0]):
+            if topics.is_local_copy(self, name_holder[0], msg):
                 return                          # delivered in-process already
             problem = self.input_problem(rule_name, msg)
             if problem is not None:

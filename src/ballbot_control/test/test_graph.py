@@ -141,9 +141,11 @@ def test_the_composed_graph_computes_what_the_closed_loop_computes(graph, ros):
 
 
 # ---------------------------------------------------------------------- hw_sim/reset
-@pytest.mark.xfail(strict=False, reason="open defect: since the last session's merges the observer "
-                   "often sees fewer than 100 ticks of truth and estimate in the 2 s after the reset "
-                   "(36-78 on a quiet machine); the cause is not found yet")
+@pytest.mark.xfail(strict=False, reason="open defect of the test: the observer, another "
+                   "process, misses ticks of ballbot_state and ground_truth/state (reliable, "
+                   "depth 10 at 200 Hz) in real time, often the first after the reset that "
+                   "the checks need; the estimator's re-anchoring is also checked by "
+                   "test_parts (ROS-free) and whenever this one passes")
 def test_reset_re_anchors_odom_at_the_first_tick_after_it(graph, ros):
     """hw_sim/reset while moving in velocity mode, in the default layout in real time:
     the estimate of the first tick after
@@ -205,7 +207,14 @@ def test_reset_re_anchors_odom_at_the_first_tick_after_it(graph, ros):
         r = call(reset_cli, ResetSimulation.Request(legs_down=False, **pose))
         assert r.success, r.message
         t_reset = now()
-        until(t_reset + 2.0)
+        # 2 s of both streams from the first tick after the reset (hw_sim names it on
+        # hoof_contacts): the observer, a Python process of its own, lags the graph
+        ros.wait_for(lambda: any(_ns_time(m.reset_stamp) > t_call * 1e9 for m in list(markers)),
+                     20.0, "hoof_contacts naming the reset")
+        named = max(_ns_time(m.reset_stamp) for m in list(markers))
+        until(named * 1e-9 + 2.05)
+        ros.wait_for(lambda: graph.check_alive() or max(est) >= named + 2_050_000_000, 20.0,
+                     "the estimate 2 s after the reset")
     finally:
         stop.set()
         driver.join(timeout=2)
