@@ -8,6 +8,8 @@
   and its peak lean; for all whether the restarted node rejoined (its own diagnostics
   again) and the robot balanced again without a relaunch;
 * ``stall.NODE.detected``: SIGSTOP for 1 s, SIGCONT: reported on diagnostics;
+  ``stall.NODE.stayed_up`` for the nodes the robot balances without: no fall over the
+  stall and the resume;
 * ``start_orders.up``: the processes started in 20 seeded random orders (``quick``: 3),
   0.3 s apart: how many came up balancing.
 
@@ -71,6 +73,13 @@ def run(quick: bool = False) -> list[dict]:
         out.append({"metric": f"stall.{s['node']}.detected", "value": float(found is not None),
                     "unit": "1", "target": 1.0, "better": "higher",
                     "note": (found or "not reported")[:200] + f"; status after {s['status_after']}"})
+        if s["node"] in faults.CRITICAL:
+            continue
+        out.append({"metric": f"stall.{s['node']}.stayed_up", "value": float(s["stayed_up"]),
+                    "unit": "1", "target": 1.0, "better": "higher",
+                    "note": "no fall over the stall and its resume" + (
+                        "" if s["stayed_up"] else
+                        f"; back to balancing: {s.get('recovery_failure') or 'yes'}")})
     up = sum(o["up"] and o.get("status") == "ok" and o.get("mode") == "balance" for o in orders)
     out.append({"metric": "start_orders.up", "value": float(up), "unit": "orders",
                 "target": float(len(orders)), "better": "higher",

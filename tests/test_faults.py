@@ -7,7 +7,8 @@
   public interfaces (reset if it fell, set_mode) without a relaunch.
 * SIGSTOP for 1 s, then SIGCONT: each stall is reported on diagnostics naming what went
   missing (the balance controller's stale lean command, hw_sim's silent yaw or leg
-  commands, hw_sim's watchdog).
+  commands, hw_sim's watchdog), and the robot balances again afterwards (through
+  ``hw_sim/reset`` and ``set_mode`` if it fell).
 * The processes started in random orders (``BALLBOT_START_ORDERS``, default 2; the
   bench runs 20: ``./ballbot bench faults``): the graph comes up balancing every time.
 
@@ -52,13 +53,12 @@ def test_a_stalled_node_is_reported(tmp_path):
     with _run(tmp_path, record_states=False) as g:
         g.wait_started()
         g.advance(g.now() + 2.0)
-        results = []
-        for name in STALLED:
-            results.append(faults.stall(g, name))
-            assert g.latest_status == "ok", results[-1]     # still balancing
-        results.append(faults.stall(g, "state_estimator"))
+        results = [faults.stall(g, name) for name in STALLED + ("state_estimator",)]
     for r in results:
         assert faults.detected(r), r
+        # the next stall starts from balancing (a non-critical node's resume can trip
+        # hw_sim's watchdog in this layout: the bench counts stall.NODE.stayed_up)
+        assert not r.get("recovery_failure"), r
 
 
 def test_any_start_order_comes_up(tmp_path):

@@ -141,7 +141,10 @@ def kill_and_restart(g, name: str, watch: float = 2.0) -> dict:
 
 
 def stall(g, name: str, seconds: float = 1.0) -> dict:
-    """SIGSTOP ``name`` for ``seconds`` wall s, then SIGCONT; what was reported."""
+    """SIGSTOP ``name`` for ``seconds`` wall s, then SIGCONT; what was reported, whether
+    the robot stayed up (``stayed_up``), and, when it did not, its way back to
+    balancing (``recovery_failure``, "" when it balances again), so the next stall
+    starts from balancing."""
     n_diag, n_status = len(g.rec.diagnostic_log), len(g.rec.status)
     t0 = g.now()
     pid = g.pid(name)
@@ -161,7 +164,11 @@ def stall(g, name: str, seconds: float = 1.0) -> dict:
     # the next diagnostics of every node (1 s periods), later on a loaded machine
     w0 = time.monotonic()
     _wait(lambda: time.monotonic() - w0 > 2.5 and detected(result()) is not None, 8.0, 0.1)
-    return result()
+    out = result()
+    out["stayed_up"] = "fallen" not in out["status"] and g.latest_status == "ok"
+    if g.latest_status != "ok" or g.latest_mode != "balance":
+        out["recovery_failure"] = back_to_balancing(g)
+    return out
 
 
 def detected(result: dict) -> str | None:
