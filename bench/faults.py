@@ -80,12 +80,16 @@ def run(quick: bool = False) -> list[dict]:
                     "note": "no fall over the stall and its resume" + (
                         "" if s["stayed_up"] else
                         f"; back to balancing: {s.get('recovery_failure') or 'yes'}")})
-    up = sum(o["up"] and o.get("status") == "ok" and o.get("mode") == "balance" for o in orders)
-    out.append({"metric": "start_orders.up", "value": float(up), "unit": "orders",
-                "target": float(len(orders)), "better": "higher",
+    failed = [o for o in orders
+              if not (o["up"] and o.get("status") == "ok" and o.get("mode") == "balance")]
+    out.append({"metric": "start_orders.up", "value": float(len(orders) - len(failed)),
+                "unit": "orders", "target": float(len(orders)), "better": "higher",
                 "note": f"of {len(orders)} seeded random start orders, 0.3 s apart; slowest "
                         f"{max((o.get('up_wall_s', math.nan) for o in orders), default=math.nan):.1f} "
-                        "wall s to the first simulated tick"})
+                        "wall s to the first simulated tick" + "".join(
+                            f"; failed: {' '.join(o['order'])} -> status {o.get('status')}, "
+                            f"mode {o.get('mode')}{', ' + o['error'] if 'error' in o else ''}"
+                            for o in failed)})
     return out
 
 

@@ -166,6 +166,13 @@ class EstimatorPart(_Part):
             return math.inf
         return (k - self.last_imu_ns) / self.period_ns
 
+    def has_attitude(self, s: Sensors) -> bool:
+        """Whether a state can be estimated at ``s``: it carries an IMU sample, or an
+        earlier one arrived. Before the first one the attitude is unknown: no state is
+        published, and hw_sim re-sends tick 0 until it is answered (across processes a
+        tick's encoders can arrive before its IMU; a "watchdog" for that would latch)."""
+        return s.orientation is not None or self.last_imu_ns is not None
+
     def step(self, s: Sensors, mode: str) -> EstimatedState:
         self.events = []
         k = int(s.stamp_ns)

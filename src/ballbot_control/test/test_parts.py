@@ -42,6 +42,15 @@ def test_estimator_reports_watchdog_once_the_imu_is_stale():
     assert "imu" not in part.faults
 
 
+def test_estimator_has_no_attitude_before_the_first_imu_sample():
+    # tick 0's encoders can arrive before its IMU (processes): no state then, no watchdog
+    part = EstimatorPart.load()
+    assert not part.has_attitude(_sensors(0, imu=False))
+    assert part.has_attitude(_sensors(0))
+    part.step(_sensors(0), "rest")
+    assert part.has_attitude(_sensors(1, imu=False))       # the held sample serves
+
+
 def test_estimator_takes_hw_sim_status_over_the_mode_and_reanchors_at_a_reset():
     part = EstimatorPart.load()
     assert part.step(_sensors(0, status="fallen"), "balance").mode == "fallen"

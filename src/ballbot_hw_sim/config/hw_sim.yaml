@@ -20,6 +20,7 @@ hw_sim:
     start_timeout: 5.0           # wall s time waits at tick 0: for a ball_motor_cmd publisher and the
                                  # start subscribers, then for the answer to tick 0
     start_subscribers: [joint_states]  # topics that need a subscriber before tick 0 (add ground_truth/state to evaluate from the first tick)
+    start_settle: 0.5            # wall s tick 0 waits once connected: the DDS discovery of the last node to join settles before time runs
     friction: true               # ball friction D_c, D_v of the model (eq. 3.6)
     coulomb_smoothing: 0.01      # rad/s, tanh width of the Coulomb sign (numerical, 0 = exact sign)
     diagnostics_period: 1.0      # s between periodic diagnostics (events are published at once)

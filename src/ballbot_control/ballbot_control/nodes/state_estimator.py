@@ -93,6 +93,10 @@ class StateEstimatorNode(ControllerNode):
         if fresh:
             q, w = imu[1].orientation, imu[1].angular_velocity
             s.orientation, s.angular_velocity = (q.x, q.y, q.z, q.w), (w.x, w.y, w.z)
+        if not self.est.has_attitude(s):
+            self.est.fault("imu", "no IMU data yet: no state published")
+            self.tick_done(k, started)
+            return
         state = self.est.step(s, self.mode)
         self.log_events(self.est.events)
         self.pub_state.publish(state_to_msg(state))

@@ -31,7 +31,8 @@ is integrated with them.
   graph in one process publishes many more; beyond that a bag would lose messages.
 * The start, in both modes: time stays at tick 0 until the graph is connected: a
   ``ball_motor_cmd`` publisher and a subscriber on each ``start_subscribers`` topic,
-  then the answer to tick 0's sensors (re-sent every 0.1 s: DDS drops what is sent
+  then ``start_settle`` s (the discovery of the last node to join costs every process
+  CPU; in the per-process layout it tripped the 50 ms watchdog), then the answer to tick 0's sensors (re-sent every 0.1 s: DDS drops what is sent
   before a subscription has matched), at most ``start_timeout`` wall seconds. So a
   graph of separate processes starts in whatever order they come up, and the watchdog
   does not trip before the controllers could answer.
@@ -83,6 +84,7 @@ DESCRIPTIONS = {
     "lockstep_max_rate": "lockstep: at most this many simulated s per wall s (0: as fast as the controllers answer); a recording sets it so the recorder keeps up",
     "start_timeout": "wall s time waits at tick 0 for a ball_motor_cmd publisher, a subscriber on each start_subscribers topic, and the answer to tick 0",
     "start_subscribers": "topics that need a subscriber before tick 0 is published (e.g. ground_truth/state for an evaluation from the first tick)",
+    "start_settle": "wall s tick 0 waits once connected, so the DDS discovery of the last node to join (which costs every process CPU) is over before the watchdog counts",
     "clock_rate": "Hz of simulated time at which clock is published (0 = every control period); "
                   "use_sim_time nodes see time advance in these steps",
     "friction": "apply the model's ball friction (Coulomb D_c + viscous D_v, eq. 3.6)",
@@ -142,7 +144,7 @@ VALIDATORS = {
     "model": one_of(*MODELS),
     "physics_rate": lambda v: True if v > 0 and 1_000_000_000 % v == 0 else "must be > 0 and divide 1e9",
     "control_rate": in_range(10.0, 2000.0), "real_time_factor": in_range(0.01, 100.0),
-    "lockstep_timeout": positive, "start_timeout": non_negative, "lockstep_max_rate": non_negative,
+    "lockstep_timeout": positive, "start_timeout": non_negative, "start_settle": non_negative, "lockstep_max_rate": non_negative,
     "clock_rate": non_negative, "seed": non_negative, "coulomb_smoothing": non_negative,
     "diagnostics_period": positive, "floor.incline": in_range(0.0, math.radians(5.0)),
     "yaw.viscous": non_negative, "yaw.coulomb": non_negative, "yaw.smoothing": positive,
@@ -240,6 +242,7 @@ class HwSimNode(BallbotNode):
         self.touching = False                # contacts published last tick
         self.started = False                 # time runs (tick 0 answered, or given up)
         self.tick0_sent: float | None = None  # wall time tick 0 was last sent
+        self.connected_at: float | None = None  # wall time the graph was first seen connected
         self.in_tick = False                 # publishing a tick: commands arrive inside
         self.created = self.wait_start = self.wall_start = time.monotonic()
         self.sim_start = self.sim.time
@@ -302,7 +305,10 @@ class HwSimNode(BallbotNode):
         """Tick 0 (module doc): published once connected, re-sent until answered."""
         late = now - self.created >= self.p["start_timeout"]
         if self.tick0_sent is None:
-            if late or self._connected():
+            if self.connected_at is None and self._connected():
+                self.connected_at = now
+            settled = self.connected_at is not None and now - self.connected_at >= self.p["start_settle"]
+            if late or settled:
                 self._publish_tick()
                 self.tick0_sent = now
         elif now - self.tick0_sent >= 0.1 and self.ball_cmd_ns < 0:
