@@ -67,7 +67,10 @@ def run(quick: bool = False) -> list[dict]:
         out.append({"metric": f"{tag}.rejoined_and_balancing", "value":
                     float(k["rejoined"] and k["balancing_again"]), "unit": "1", "target": 1.0,
                     "better": "higher", "note": f"own diagnostics {k['rejoin_wall_s']:.1f} wall s "
-                                                "after the restart; balancing again"})
+                                                "after the restart; " + (
+                                                    f"failed: {k['recovery_failure']}"
+                                                    if k.get("recovery_failure") else
+                                                    "balancing again")})
     for s in stalls:
         found = faults.detected(s)
         out.append({"metric": f"stall.{s['node']}.detected", "value": float(found is not None),

@@ -35,6 +35,8 @@ def test_a_goal_through_the_graph_with_bad_goals_on_the_way(tmp_path):
         run.advance(run.now() + 0.5)
         truth = run.rec.arrays(t0)
         nav = run.navigator_diagnostics()
+    # the simulated world (hw_sim's walls, boxes and laser) is the navigator's map
+    assert "map 'lab'" in (tmp_path / "logs" / "container.log").read_text()
     assert math.dist((truth["x"][-1], truth["y"][-1]), GOAL) < 0.1
     clear = footprint_clearance("lab", truth["t"], np.stack([truth["x"], truth["y"]], 1))
     assert clear["static"] > 0.0

@@ -41,15 +41,16 @@ NON_CRITICAL = ("outer_loop", "yaw_controller", "leg_controller", "shape_planner
 OBSERVER_LAG = 0.03
 
 
-def graph(log_dir=None, record_states: bool = True, **kwargs):
-    """The graph faults are injected into: one process per node, real time at 200 Hz,
-    balancing, hw_sim's watchdog as configured (50 ms). ``record_states=False`` when
-    only statuses and diagnostics are watched (the observer then costs the graph
+def graph(log_dir=None, record_states: bool = True, real_time_factor: float = 1.0, **kwargs):
+    """The graph faults are injected into: one process per node, 200 Hz, balancing,
+    hw_sim's watchdog as configured (50 ms of simulated time), real time unless
+    ``real_time_factor`` (simulated s per wall s) says slower. ``record_states=False``
+    when only statuses and diagnostics are watched (the observer then costs the graph
     less); ``kwargs`` go to ``GraphRun``."""
     from .graph_run import GraphRun
     return GraphRun(rate=200.0, lockstep=False, legs_down=False, compose="false",
                     log_dir=log_dir, record_states=record_states, node_params=NODE_PARAMS,
-                    **kwargs)
+                    hw_params={"real_time_factor": float(real_time_factor)}, **kwargs)
 
 
 def _lean_deg(a) -> np.ndarray:
@@ -185,11 +186,13 @@ def detected(result: dict) -> str | None:
     return None
 
 
-def start_order(order: list[str], gap: float = 0.3, log_dir=None) -> dict:
+def start_order(order: list[str], gap: float = 0.3, log_dir=None,
+                real_time_factor: float = 1.0) -> dict:
     """Start the per-process graph in ``order`` (``gap`` s apart): does it come up and
     balance?"""
     w0 = time.monotonic()
-    with graph(log_dir, record_states=False, start_order=order, start_gap=gap) as g:
+    with graph(log_dir, record_states=False, real_time_factor=real_time_factor,
+               start_order=order, start_gap=gap) as g:
         try:
             g.wait_started(timeout=90.0)
         except TimeoutError as exc:

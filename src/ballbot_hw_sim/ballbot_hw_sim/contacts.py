@@ -3,7 +3,7 @@
 Shapes. The ball: a sphere of radius r about the ball centre. The body: a cylinder of
 the robot description's radius around the body axis, from ``body_bottom`` above the
 ball centre to the body top. Obstacles are prisms as tall as the robot: the map's
-occupied cells (squares) and the dynamic obstacles of ``hw_sim/set_obstacles``
+occupied cells (squares; beyond the map's edge everything is occupied) and the dynamic obstacles of ``hw_sim/set_obstacles``
 (circles, boxes). So every distance is a horizontal one: the ball centre's to an
 obstacle, and the body axis' (its horizontal projection, sampled every 2 cm; a tilted
 cylinder's cross-section is taken as its circle, 1.5 % off at 10 deg).
@@ -100,34 +100,42 @@ class ContactFinder:
         self.grid = grid
         if grid is not None:
             from scipy.ndimage import distance_transform_edt
-            occupied = grid.occupied()
-            self.occupied = occupied
             self.res = float(grid.resolution)
+            # beyond the map is solid: a robot shoved into a thin outer wall meets more
+            # wall past its midline instead of being pushed out of the map
+            self.pad = int(math.ceil((max(self.R, self.r) + self.margin) / self.res)) + 2
+            occupied = np.pad(grid.occupied(), self.pad, constant_values=True)
+            self.occupied = occupied
             # distance (m) from each cell centre to the nearest occupied cell centre
             self.clearance = distance_transform_edt(~occupied) * self.res if occupied.any() \
                 else np.full(occupied.shape, np.inf)
 
     # -- the map -----------------------------------------------------------------------
     def _map_clearance(self, x: float, y: float) -> float:
-        g = self.grid
-        col, row = g.world_to_cell(x, y)
-        i, j = int(math.floor(row)), int(math.floor(col))
-        if not (0 <= i < g.height and 0 <= j < g.width):
-            return 0.0                                     # off the map: look closely
+        col, row = self.grid.world_to_cell(x, y)
+        i, j = int(math.floor(row)) + self.pad, int(math.floor(col)) + self.pad
+        rows, cols = self.occupied.shape
+        if not (0 <= i < rows and 0 <= j < cols):
+            return 0.0                                     # far off the map: look closely
         return float(self.clearance[i, j])
 
     def _cells_near(self, points: np.ndarray, reach: float) -> np.ndarray:
         """Occupied cells (C, 5 boxes) within ``reach`` of the points' bounding box."""
         g = self.grid
         cols, rows = g.world_to_cell(points[:, 0], points[:, 1])
+        cols, rows = cols + self.pad, rows + self.pad         # in the padded grid
+        height, width = self.occupied.shape
         pad = reach / self.res + 1
-        i0, i1 = int(max(0, math.floor(rows.min() - pad))), int(min(g.height, math.ceil(rows.max() + pad)))
-        j0, j1 = int(max(0, math.floor(cols.min() - pad))), int(min(g.width, math.ceil(cols.max() + pad)))
+        i0, i1 = int(max(0, math.floor(rows.min() - pad))), int(min(height, math.ceil(rows.max() + pad)))
+        j0, j1 = int(max(0, math.floor(cols.min() - pad))), int(min(width, math.ceil(cols.max() + pad)))
+        if i0 >= i1 or j0 >= j1:
+            return np.zeros((0, 5))
         ii, jj = np.nonzero(self.occupied[i0:i1, j0:j1])
         if ii.size == 0:
             return np.zeros((0, 5))
         ox, oy, yaw = g.origin
-        u, v = (jj + j0 + 0.5) * self.res, (ii + i0 + 0.5) * self.res
+        u = (jj + j0 - self.pad + 0.5) * self.res
+        v = (ii + i0 - self.pad + 0.5) * self.res
         c, s = math.cos(yaw), math.sin(yaw)
         h = np.full(u.size, 0.5 * self.res)
         return np.stack([ox + c * u - s * v, oy + s * u + c * v, np.full(u.size, yaw), h, h], 1)

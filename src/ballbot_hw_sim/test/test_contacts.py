@@ -55,6 +55,17 @@ def test_the_finder_gives_the_wall_plane_at_the_closest_height():
     assert not slots[1:].any()
 
 
+def test_beyond_the_map_edge_is_a_wall():
+    # the map ends at y = 2 m with free cells: the robot still meets a wall there
+    finder = ContactFinder(wall_map(), 0.106, 0.184, 0.106, 1.394, margin=0.05)
+    y = 2.0 - 0.184 - 0.02
+    planes = finder.candidates((0.0, y), (0.0, y), (0.0, y), np.zeros((0, 3)),
+                               np.zeros((0, 5)), [], [], [], [])
+    body = [p for p in planes if p.part == "body"]
+    assert body and tuple(body[0].normal) == pytest.approx((0.0, -1.0))
+    assert body[0].offset == pytest.approx(-2.0) and body[0].gap == pytest.approx(0.02, abs=1e-9)
+
+
 def test_the_contact_law_spring_damper_and_friction():
     """One body plane penetrated by 1 cm while the body point moves into it at 0.1 m/s
     and along it at 0.2 m/s: F_n = k pen + c pen', friction mu F_n against the sliding."""

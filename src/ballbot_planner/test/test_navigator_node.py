@@ -123,9 +123,10 @@ def drive(ros, robot, until, timeout=60.0):
             time.sleep(0.0002)
 
 
-@pytest.fixture
-def setup(ros):
-    probe = ros.node("navigator_probe")
+def _navigator(ros, name):
+    """A probe with an ideal robot at (0.5, 0.5) that has published no state yet, the
+    map, and the navigator node."""
+    probe = ros.node(name)
     robot = IdealRobot(probe, (0.5, 0.5))
     map_pub = probe.create_publisher(OccupancyGrid, "map", LATCHED)
     map_pub.publish(grid_message(lab_like_map()))
@@ -135,8 +136,27 @@ def setup(ros):
         Parameter("supervisor.rate", value=20.0)]))
     ros.wait_for(lambda: node.core is not None, 30.0, "the policy library")
     robot.navigator = node
+    return probe, robot, node
+
+
+@pytest.fixture
+def setup(ros):
+    probe, robot, node = _navigator(ros, "navigator_probe")
     drive(ros, robot, lambda: node.core.now > 0 or robot.t > 2 * NS)
     return probe, robot, node
+
+
+def test_a_goal_before_the_first_pose_waits_for_it(ros):
+    # planned from the origin it would be refused (no policy starts there)
+    probe, robot, node = _navigator(ros, "navigator_probe_early")
+    goal_pub = probe.create_publisher(PoseStamped, "goal_pose", 10)
+    ros.wait_for(lambda: goal_pub.get_subscription_count() > 0, 10.0)
+    goal_pub.publish(pose(2.0, 2.0))
+    ros.wait_for(lambda: node.pending is not None, 10.0, "the goal kept")
+    assert not node.last_error and node.stats["goals_rejected"] == 0
+    drive(ros, robot, lambda: (s := robot.last_status()) is not None and s.state == "succeeded")
+    assert node.stats["goals_rejected"] == 0
+    assert np.hypot(*(robot.position() - (2.0, 2.0))) < 1e-6
 
 
 def test_topic_goals_bad_goals_and_the_outputs(ros, setup):

@@ -200,7 +200,8 @@ class NavigatorNode(BallbotNode):
         self._build_thread: threading.Thread | None = None
         self.build_error = ""
         self.build_seconds = math.nan
-        self.pending = None                     # a goal given before the library existed
+        self.pending = None                     # a goal given before the library or a pose existed
+        self.pose_known = False                 # the supervisor has checked the robot's pose once
         self.last_error = ""
         self.mode = ""
         self.state_ns = 0
@@ -303,10 +304,7 @@ class NavigatorNode(BallbotNode):
             self.get_logger().info(
                 f"policy library: {lib.size} instances at spacing {lib.spacing:g} m, "
                 f"{self.planner.graph.edges} edges, built in {self.build_seconds:.2f} s")
-            if self.pending is not None:
-                kind, data, run_ = self.pending
-                self.pending = None
-                self._apply_goal(kind, data, run_)
+            self.pose_known = False             # a new supervisor: its first check is to come
         if getattr(self, "_next_map", None) is not None:
             self._start_build(self._next_map)
 
@@ -387,6 +385,9 @@ class NavigatorNode(BallbotNode):
         self.last_check_ns = k
         before = (self.core.state, self.core.status().active)
         self._run(self.core.update(k, z, yaw, self.mode))
+        if not self.pose_known:
+            self.pose_known = True
+            self._apply_pending()
         if (self.core.state, self.core.status().active) != before:
             self._publish_status()
             self._check_action_end()
@@ -478,16 +479,25 @@ class NavigatorNode(BallbotNode):
             data = self._goal_in_map(kind, msg)
         except GoalError as exc:
             return self._reject(exc)
-        if self.core is None:
+        if self.core is None or not self.pose_known:
+            # planned from where the robot is: a goal before the library or the first
+            # pose waits (else it would be planned from the origin)
             if self.pending is not None and self.pending[2] is not None:
                 self._end_action(self.pending[2], False, "preempted by a new goal")
             self.pending = (kind, data, run_)
             if run_ is not None:
                 self._adopt_action(run_)
-            self.get_logger().info("goal kept until the policy library is built")
+            self.get_logger().info("goal kept until the policy library is built and the "
+                                   "robot's pose is known")
             self._publish_status()
             return ""
         return self._apply_goal(kind, data, run_)
+
+    def _apply_pending(self) -> None:
+        if self.pending is not None:
+            kind, data, run_ = self.pending
+            self.pending = None
+            self._apply_goal(kind, data, run_)
 
     def _apply_goal(self, kind: str, data, run_: _ActionRun | None) -> str:
         try:
@@ -691,6 +701,15 @@ class NavigatorNode(BallbotNode):
         except ValueError as exc:
             self.get_logger().warn(f"scan refused: {exc}", throttle_duration_sec=5.0)
             return
+        if report.change.occupied.size:
+            grid = self.planner.laser.grid
+            rows, cols = np.divmod(report.change.occupied, grid.shape[1])
+            xy = grid.cell_centers(rows, cols)
+            self.get_logger().info(
+                f"laser: {xy.shape[0]} new obstacle cell(s) in x [{xy[:, 0].min():.2f}, "
+                f"{xy[:, 0].max():.2f}], y [{xy[:, 1].min():.2f}, {xy[:, 1].max():.2f}] m; "
+                f"laser at ({pose[0]:.2f}, {pose[1]:.2f}, {math.degrees(pose[2]):.1f} deg)",
+                throttle_duration_sec=1.0)
         if report.repairs:
             self._run(self.core.on_tree_changed())
             ms = (time.perf_counter() - t0) * 1e3
