@@ -272,7 +272,10 @@ def replanning() -> list[dict]:
         run.set_obstacles([static])
         circles.append(static)
         seen = run.goal(*goal)
-        moves = [(2.9, 1.2), (3.0, 1.7), (2.6, 2.1)]               # a person stepping about
+        # a person steps onto the right-hand route twice, then walks off to the bottom
+        # right (a last stop 0.57 m from the goal, as before, left no valid rest policy
+        # within a connecting motion of the goal in the lattice block the robot was in)
+        moves = [(2.9, 1.2), (3.0, 1.7), (2.9, 0.6)]
         for k, (x, y) in enumerate(moves):
             run.advance(run.now() + 3.0)
             # a person steps where the robot is not: an obstacle that appears on the

@@ -83,24 +83,26 @@ def _reset(g, legs_down: bool):
 
 
 def back_to_balancing(g, timeout: float = 60.0) -> str:
-    """Through the public interfaces: reset when fallen, wait for the latched watchdog
-    to recover to rest, request balance. "" once balancing for 2 s without a fall, else
-    the step that failed."""
+    """Through the public interfaces, as a user would: reset when fallen, then request
+    balance whenever the robot rests with hw_sim ok (again if a stand-up was cut short,
+    e.g. by a watchdog while the graph settles after the reset). "" once balancing for
+    2 s without a fall, else the step that failed."""
     if g.latest_status == "fallen" or g.latest_mode in ("watchdog", "fallen"):
         r = _reset(g, legs_down=True)
         if not r.success:
             return f"reset refused: {r.message}"
-    if not _wait(lambda: g.latest_mode == "rest" and g.latest_status == "ok", timeout, 0.05):
-        return f"not at rest: mode {g.latest_mode}, status {g.latest_status}"
     deadline = time.monotonic() + timeout
-    answer = ""
-    while time.monotonic() < deadline:
-        ok, answer = g.set_mode("balance")
-        if ok:
-            break
-        time.sleep(0.5)
-    if not _wait(lambda: g.latest_mode == "balance", timeout, 0.05):
-        return f"balance not reached: mode {g.latest_mode} ({answer})"
+    answer, requests = "", 0
+    while not (g.latest_mode == "balance" and g.latest_status == "ok"):
+        if time.monotonic() > deadline:
+            return (f"balance not reached: mode {g.latest_mode}, status {g.latest_status} "
+                    f"after {requests} request(s) ({answer})")
+        if g.latest_mode == "rest" and g.latest_status == "ok":
+            ok, answer = g.set_mode("balance")
+            requests += 1
+            time.sleep(1.0 if ok else 0.5)      # a stand-up takes its time to leave rest
+        else:
+            time.sleep(0.05)
     g.advance(g.now() + 2.0)
     if g.latest_status != "ok" or g.latest_mode != "balance":
         return f"balance lost: mode {g.latest_mode}, status {g.latest_status}"
