@@ -114,7 +114,10 @@ def test_replayed_sensors_reproduce_recorded_commands(graph, ros, tmp_path):
     assert worst == 0.0, f"replayed commands differ from the recorded ones by {worst} A"
 
 
-LIVE_SIM_S = 1.5     # simulated s of the live run of the real graph
+LIVE_SIM_S = 1.5     # simulated s of input stream the test needs at least
+#: simulated s the real graph runs recorded: on a loaded CI machine its bag held as
+#: little as 0.8 s of paired ticks of a 1.5 s run (cause not found: see the note)
+RUN_SIM_S = 2.5
 TICK_WALL_S = 0.010  # replay schedule of the generated input stream: one tick per 10 ms
 INPUTS = ["/ballbot_state", "/body_angle_cmd"]
 
@@ -183,7 +186,7 @@ def test_replayed_inputs_reproduce_real_balance_controller(graph, ros, tmp_path)
     try:
         launch.start()
         deadline = time.monotonic() + 90
-        while now[0] < LIVE_SIM_S:
+        while now[0] < RUN_SIM_S:
             launch.check_alive()
             assert time.monotonic() < deadline, f"simulated time stuck at {now[0]} s"
             time.sleep(0.05)

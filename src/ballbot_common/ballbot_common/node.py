@@ -22,18 +22,18 @@ In-process delivery. rclpy (unlike rclcpp) sends every message through DDS even 
 nodes of one process: serialized, handed to the middleware, taken and deserialized
 again, one executor wake-up per hop. Nodes composed in one process (the real-time
 layout: hw_sim and the controllers) instead hand each other the message object: a
-``publish`` calls the callbacks of the process's subscriptions to that topic at once,
-in the order they were created, before it returns. So when hw_sim publishes a tick's
-sensors, the estimator, the controllers and their commands back to hw_sim all run
-inside that publish, in data-flow order; the period's chain needs no scheduling, is
-the same on any machine, and computes what ``ballbot_control.stack.ControlStack``
-computes. The message also goes through DDS when someone outside the process listens
-(a recorder, ``ros2 topic echo``, another process), and always on a transient-local
-topic (late joiners need DDS's history); the process's own subscriptions then ignore
-that DDS copy. A topic that also has a publisher outside the process (a user's
-``ros2 topic pub``) still hands the process's own messages over in-process, at the
-same latency: its subscriptions then take from DDS what no recent in-process message
-equals (the outsider's), so every subscription gets each message exactly once. Rules, as in rclcpp:
+``publish`` calls the callbacks of the process's subscriptions to that topic at once, in
+the order they were created, before it returns. So when hw_sim publishes a tick's
+sensors, the estimator, the controllers and their commands back to hw_sim all run inside
+that publish, in data-flow order; the period's chain needs no scheduling, is the same on
+any machine, and computes what ``ballbot_control.stack.ControlStack`` computes. The
+message also goes through DDS when someone outside the process listens (a recorder,
+``ros2 topic echo``, another process), and always on a transient-local topic (late
+joiners need DDS's history); the process's own subscriptions then ignore that DDS copy.
+A topic that also has a publisher outside the process (a user's ``ros2 topic pub``)
+still hands the process's own messages over in-process, at the same latency: its
+subscriptions then take from DDS what no recent in-process message equals (the
+outsider's), so every subscription gets each message exactly once. Rules, as in rclcpp:
 callbacks treat received messages as read-only, and a publisher does not modify a
 message after publishing it. QoS: a best-effort publisher does not reach a reliable
 subscription, a volatile one not a transient-local one (as in DDS). Subscriptions with
@@ -147,7 +147,8 @@ class LocalTopics:
             return False
         if not self.foreign_publishers(node, topic):
             return True
-        recent = tuple(self._recent.get(topic, ()))      # one GIL-held copy: publishers of other threads append
+        # one copy under the GIL: publishers in other threads may append meanwhile
+        recent = tuple(self._recent.get(topic, ()))
         return any(msg == m for m in reversed(recent))
 
 

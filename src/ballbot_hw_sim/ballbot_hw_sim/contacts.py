@@ -1,12 +1,13 @@
 """Collisions of the robot's body and ball with obstacles: where they may touch. ROS-free.
 
 Shapes. The ball: a sphere of radius r about the ball centre. The body: a cylinder of
-the robot description's radius around the body axis, from ``body_bottom`` above the
-ball centre to the body top. Obstacles are prisms as tall as the robot: the map's
-occupied cells (squares; beyond the map's edge everything is occupied) and the dynamic obstacles of ``hw_sim/set_obstacles``
-(circles, boxes). So every distance is a horizontal one: the ball centre's to an
-obstacle, and the body axis' (its horizontal projection, sampled every 2 cm; a tilted
-cylinder's cross-section is taken as its circle, 1.5 % off at 10 deg).
+the robot description's radius around the body axis, from ``body_bottom`` above the ball
+centre to the body top. Obstacles are prisms as tall as the robot: the map's occupied
+cells (squares; beyond the map's edge everything is occupied) and the dynamic obstacles
+of ``hw_sim/set_obstacles`` (circles, boxes). So every distance is a horizontal one: the
+ball centre's to an obstacle, and the body axis' (its horizontal projection, sampled
+every 2 cm; a tilted cylinder's cross-section is taken as its circle, 1.5 % off at 10
+deg).
 
 ``ContactFinder.candidates`` (once per control period, before the physics steps)
 returns, for each part, the nearest point of each obstacle within ``margin`` of

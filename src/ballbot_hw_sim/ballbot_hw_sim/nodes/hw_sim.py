@@ -32,10 +32,11 @@ is integrated with them.
 * The start, in both modes: time stays at tick 0 until the graph is connected: a
   ``ball_motor_cmd`` publisher and a subscriber on each ``start_subscribers`` topic,
   then ``start_settle`` s (the discovery of the last node to join costs every process
-  CPU; in the per-process layout it tripped the 50 ms watchdog), then the answer to tick 0's sensors (re-sent every 0.1 s: DDS drops what is sent
-  before a subscription has matched), at most ``start_timeout`` wall seconds. So a
-  graph of separate processes starts in whatever order they come up, and the watchdog
-  does not trip before the controllers could answer.
+  CPU; in the per-process layout it tripped the 50 ms watchdog), then the answer to tick
+  0's sensors (re-sent every 0.1 s: DDS drops what is sent before a subscription has
+  matched), at most ``start_timeout`` wall seconds. So a graph of separate processes
+  starts in whatever order they come up, and the watchdog does not trip before the
+  controllers could answer.
 
 With hw_sim and the controllers in one process (the real-time layout) the controllers
 answer inside the sensors' publish (``ballbot_common.node``), so every period's
@@ -144,7 +145,8 @@ VALIDATORS = {
     "model": one_of(*MODELS),
     "physics_rate": lambda v: True if v > 0 and 1_000_000_000 % v == 0 else "must be > 0 and divide 1e9",
     "control_rate": in_range(10.0, 2000.0), "real_time_factor": in_range(0.01, 100.0),
-    "lockstep_timeout": positive, "start_timeout": non_negative, "start_settle": non_negative, "lockstep_max_rate": non_negative,
+    "lockstep_timeout": positive, "start_timeout": non_negative, "start_settle": non_negative,
+    "lockstep_max_rate": non_negative,
     "clock_rate": non_negative, "seed": non_negative, "coulomb_smoothing": non_negative,
     "diagnostics_period": positive, "floor.incline": in_range(0.0, math.radians(5.0)),
     "yaw.viscous": non_negative, "yaw.coulomb": non_negative, "yaw.smoothing": positive,
