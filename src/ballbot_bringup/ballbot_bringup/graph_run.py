@@ -242,11 +242,13 @@ class GraphRun:
 
     # ---------------------------------------------------------------- control
     def wait_started(self, timeout: float = 90.0) -> None:
-        """Until the simulation runs (simulated time advancing) with every node up."""
+        """Until the simulation runs (simulated time advancing) with every node up and,
+        when states are recorded, the estimate reaching the observer too (hw_sim waits
+        for its ground-truth subscription; the estimator's writer can match it later)."""
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
             self.group.check_alive()
-            if self.latest_t > 0.05:
+            if self.latest_t > 0.05 and (not self.record_states or self.rec.est):
                 return
             time.sleep(0.05)
         raise TimeoutError(f"simulation did not start within {timeout} s")
