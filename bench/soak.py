@@ -1,12 +1,12 @@
 """Soak: the full graph in real time for minutes (``./ballbot bench soak --minutes 30``).
 
 ``./ballbot launch sim legs_down:=false record:=DIR`` (the Launch class: hw_sim and the
-controllers in one container, map_server, shape_planner, frame_publisher, localizer as
-processes of their own, and the rosbag recorder), real time at 200 Hz, with an outside
-client doing what a user does, every ``CYCLE`` s: a shape-planned motion of 0.5 m out
-and back (``shape_planner/plan`` with ``publish``, tracked in ``navigate`` mode) and,
-between motions, a push of ``PUSH_N`` N for 0.2 s in a seeded random direction. Then
-the launch is stopped as Ctrl-C stops it. Measured:
+controllers in one container, map_server, shape_planner, frame_publisher, localizer,
+navigator as processes of their own, and the rosbag recorder) on the lab map, real
+time at 200 Hz, with an outside client doing what a user does, every ``CYCLE`` s: a
+goal on ``goal_pose`` (as RViz's 2D Goal Pose sends it), across the lab and back in
+turn (``GOALS``), and, half way to the next goal, a push of ``PUSH_N`` N for 0.2 s in a
+seeded random direction. Then the launch is stopped as Ctrl-C stops it. Measured:
 
 * ``rss_growth_percent``: resident memory (``/proc/PID/status`` VmRSS) of every process
   sampled each minute; per process the growth from the sample at ``BASELINE_MIN`` min
@@ -18,7 +18,8 @@ the launch is stopped as Ctrl-C stops it. Measured:
   keeps 1000 messages of history (5 s at 200 Hz; ballbot_common.node), so nothing may be
   lost;
 * ``falls`` and ``watchdogs``: hw_sim/status ever ``fallen`` or ``watchdog`` (target 0);
-* ``motions``, ``pushes``: done and accepted; ``missed_fraction``: control periods hw_sim
+* ``goals``, ``goals_reached``: sent, and reported ``succeeded`` on ``navigator/status``
+  before the next one; ``pushes``: accepted; ``missed_fraction``: control periods hw_sim
   integrated without their ball command or after their deadline (its own counters).
 
 ``quick``: 2 minutes (the test suite's ``tests/test_soak.py`` runs ``measure(2)``).
@@ -35,9 +36,8 @@ from pathlib import Path
 
 from recording import counts_and_bag
 
-CYCLE = 20.0                  # s between motions (a push half way)
-MOTION_M = 0.5                # m out, then back
-MOTION_S = 4.0                # s per motion
+CYCLE = 40.0                  # s between goals (a lab crossing takes about 20 s; a push half way)
+GOALS = ((2.0, 2.0), (0.5, 0.5))   # m, map frame: across the lab, and back to the start
 PUSH_N = 40.0                 # N for 0.2 s
 NOT_COMPARED = ("/rosout", "/parameter_events")
 ROOT = Path(__file__).resolve().parent.parent
@@ -55,12 +55,14 @@ def rss_kb(pid: int) -> int | None:
 
 
 class _Client:
-    """The outside user: status, mode and timing diagnostics; set_mode, pushes, plans."""
+    """The outside user: status, mode, navigator status and diagnostics; goals, pushes."""
 
     def __init__(self):
         import rclpy
-        from ballbot_msgs.srv import ApplyDisturbance, PlanShapeTrajectory, SetMode
+        from ballbot_msgs.msg import NavigatorStatus
+        from ballbot_msgs.srv import ApplyDisturbance
         from diagnostic_msgs.msg import DiagnosticArray
+        from geometry_msgs.msg import PoseStamped
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
         from std_msgs.msg import String
@@ -73,6 +75,8 @@ class _Client:
         self.status: list[tuple[float, str]] = []
         self.modes: list[tuple[float, str]] = []
         self.timing: dict[str, str] = {}
+        self.navigator: dict[str, str] = {}
+        self.nav: list[tuple[str, tuple[float, float]]] = []    # (state, goal x, y)
         n.create_subscription(String, "hw_sim/status",
                               lambda m: self.status.append((time.monotonic(), m.data)), latched)
         n.create_subscription(String, "mode",
@@ -82,11 +86,16 @@ class _Client:
             for s in m.status:
                 if s.name == "hw_sim: timing":
                     self.timing = {kv.key: kv.value for kv in s.values}
+                elif s.name == "navigator":
+                    self.navigator = {kv.key: kv.value for kv in s.values}
         n.create_subscription(DiagnosticArray, "diagnostics", on_diag, 50)
-        self.set_mode_cli = n.create_client(SetMode, "set_mode")
+        n.create_subscription(NavigatorStatus, "navigator/status", lambda m: self.nav.append(
+            (m.state, (m.goal.pose.position.x, m.goal.pose.position.y))),
+            QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE))
+        self.goal_pub = n.create_publisher(PoseStamped, "goal_pose", QoSProfile(
+            depth=1, reliability=ReliabilityPolicy.RELIABLE))
         self.push_cli = n.create_client(ApplyDisturbance, "hw_sim/apply_disturbance")
-        self.plan_cli = n.create_client(PlanShapeTrajectory, "shape_planner/plan")
-        self.types = SetMode, ApplyDisturbance, PlanShapeTrajectory
+        self.types = PoseStamped, ApplyDisturbance
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(n)
         self._stop = threading.Event()
@@ -111,20 +120,32 @@ class _Client:
             time.sleep(0.005)
         return fut.result()
 
-    def set_mode(self, mode: str):
-        return self.call(self.set_mode_cli, self.types[0].Request(mode=mode))
+    def wait_navigator(self, timeout: float = 120.0) -> None:
+        """Until the navigator has its policy library and listens on goal_pose."""
+        deadline = time.monotonic() + timeout
+        while not ("instances" in self.navigator and self.goal_pub.get_subscription_count()):
+            if time.monotonic() > deadline:
+                raise TimeoutError("the navigator built no policy library (see its diagnostics)")
+            time.sleep(0.1)
+
+    def goal(self, x: float, y: float) -> int:
+        """Publish a goal (map frame); the index of the next navigator status."""
+        msg = self.types[0]()
+        msg.header.frame_id = "map"
+        msg.pose.position.x, msg.pose.position.y = float(x), float(y)
+        msg.pose.orientation.w = 1.0
+        seen = len(self.nav)
+        self.goal_pub.publish(msg)
+        return seen
+
+    def outcome(self, goal: tuple[float, float], since: int) -> str | None:
+        """``succeeded`` or ``failed`` once the navigator reported it for ``goal``."""
+        return next((state for state, xy in self.nav[since:] if math.dist(xy, goal) < 1e-6
+                     and state in ("succeeded", "failed")), None)
 
     def push(self, fx: float, fy: float):
         return self.call(self.push_cli, self.types[1].Request(force_x=fx, force_y=fy,
                                                                duration=0.2, height=0.0))
-
-    def motion(self, x0: float, x1: float):
-        """Plan and publish a 0 -> MOTION_S s spline from (x0, 0) to (x1, 0) (odom)."""
-        req = self.types[2].Request(model="ballbot_3d", trajectory_type="spline",
-                                    waypoint_times=[0.0, MOTION_S], waypoints=[x0, 0.0, x1, 0.0],
-                                    sample_period=0.01, optimize=False, publish=True,
-                                    frame_id="odom")
-        return self.call(self.plan_cli, req, timeout=120.0)
 
     def close(self):
         self._stop.set()
@@ -143,17 +164,16 @@ def measure(minutes: float, workdir: Path, seed: int = 19) -> dict:
                     log_dir=workdir / "logs", echo=None, counts_dir=counts_dir)
     rng = random.Random(seed)
     samples: list[dict] = []
-    motions = pushes = 0
+    goals = reached = pushes = 0
     refused: list[str] = []
+    pending = None                       # (goal, index of the navigator status at its send)
     client = None
     try:
         launch.start()
         client = _Client()
-        r = client.set_mode("navigate")
-        if not r.success:
-            raise RuntimeError(f"set_mode navigate refused: {r.message}")
+        client.wait_navigator()
         t0 = time.monotonic()
-        next_sample, next_cycle, out = t0, t0 + 2.0, True
+        next_sample, next_cycle = t0, t0 + 2.0
         end = t0 + 60.0 * minutes
         while time.monotonic() < end:
             now = time.monotonic()
@@ -164,11 +184,11 @@ def measure(minutes: float, workdir: Path, seed: int = 19) -> dict:
                                 "rss_kb": {c.name: rss_kb(c.popen.pid) for c in procs}})
                 next_sample += 60.0
             if now >= next_cycle:
-                r = client.motion(0.0, MOTION_M) if out else client.motion(MOTION_M, 0.0)
-                motions += bool(r.success)
-                if not r.success:
-                    refused.append(f"plan: {r.message}")
-                out = not out
+                if pending is not None:
+                    reached += _judge(client, *pending, refused)
+                goal = GOALS[goals % len(GOALS)]
+                pending = goal, client.goal(*goal)
+                goals += 1
                 time.sleep(CYCLE / 2)
                 a = rng.uniform(0.0, 2.0 * math.pi)
                 r = client.push(PUSH_N * math.cos(a), PUSH_N * math.sin(a))
@@ -177,6 +197,9 @@ def measure(minutes: float, workdir: Path, seed: int = 19) -> dict:
                     refused.append(f"push: {r.message}")
                 next_cycle += CYCLE
             time.sleep(0.2)
+        if pending is not None:
+            time.sleep(max(0.0, next_cycle - time.monotonic()))
+            reached += _judge(client, *pending, refused)
         procs = launch.group.children + launch.recorder.children
         samples.append({"minute": (time.monotonic() - t0) / 60.0,
                         "rss_kb": {c.name: rss_kb(c.popen.pid) for c in procs}})
@@ -193,9 +216,17 @@ def measure(minutes: float, workdir: Path, seed: int = 19) -> dict:
     lost = {t: n - recorded.get(t, 0) for t, n in compared.items() if recorded.get(t, 0) < n}
     extra = {t: recorded.get(t, 0) - n for t, n in compared.items() if recorded.get(t, 0) > n}
     return {"minutes": minutes, "samples": samples, "codes": codes, "published": published,
-            "recorded": recorded, "lost": lost, "extra": extra, "motions": motions,
-            "pushes": pushes, "refused": refused, "status": status, "modes": modes,
+            "recorded": recorded, "lost": lost, "extra": extra, "goals": goals,
+            "goals_reached": reached, "pushes": pushes, "refused": refused, "status": status, "modes": modes,
             "timing": timing, "ball_motor_cmd_gaps": gaps}
+
+
+def _judge(client: _Client, goal, since: int, refused: list[str]) -> bool:
+    """Whether ``goal`` was reported reached; a line in ``refused`` when not."""
+    state = client.outcome(goal, since)
+    if state != "succeeded":
+        refused.append(f"goal {goal}: {state or 'still running'} after {CYCLE:g} s")
+    return state == "succeeded"
 
 
 def stamp_gaps(bag: Path, topic: str, period_ns: int = 5_000_000) -> list[tuple[float, int]]:
@@ -260,8 +291,10 @@ def run(quick: bool = False, minutes: float | None = None) -> list[dict]:
          "better": "lower", "note": "hw_sim/status fallen"},
         {"metric": f"{tag}.watchdogs", "value": float(s["watchdogs"]), "unit": "1", "target": 0.0,
          "better": "lower", "note": "hw_sim/status or mode watchdog"},
-        {"metric": f"{tag}.motions", "value": float(r["motions"]), "unit": "1", "target": None,
-         "better": "higher", "note": f"shape-planned 0.5 m motions; refused: {r['refused'][:3]}"},
+        {"metric": f"{tag}.goals_reached", "value": float(r["goals_reached"]), "unit": "1",
+         "target": float(r["goals"]), "better": "higher",
+         "note": f"of {r['goals']} goals on goal_pose, {GOALS} in turn, {CYCLE:g} s apart; "
+                 f"not reached or refused: {r['refused'][:3]}"},
         {"metric": f"{tag}.pushes", "value": float(r["pushes"]), "unit": "1", "target": None,
          "better": "higher", "note": f"{PUSH_N:g} N x 0.2 s, seeded directions"},
         {"metric": f"{tag}.missed_fraction", "value": s["missed_fraction"], "unit": "1",

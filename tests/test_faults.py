@@ -67,7 +67,8 @@ def test_a_stalled_node_is_reported(tmp_path):
     with _run(tmp_path, record_states=False) as g:
         g.wait_started()
         g.advance(g.now() + 2.0)
-        results = [_stall_twice(g, name) for name in STALLED + ("state_estimator",)]
+        results = [_twice(lambda: faults.stall(g, name), _stall_reported, f"stall of {name}")
+                   for name in STALLED + ("state_estimator",)]
     for r in results:
         assert faults.detected(r), r
         # the next stall starts from balancing (a non-critical node's resume can trip
@@ -75,13 +76,17 @@ def test_a_stalled_node_is_reported(tmp_path):
         assert not r.get("recovery_failure"), r
 
 
-def _stall_twice(g, name):
-    """A stall, and a second one if the first went unreported (the ``_twice`` rule)."""
-    r = faults.stall(g, name)
-    if not faults.detected(r) or r.get("recovery_failure"):
-        print(f"\nfirst stall of {name}: {r}")
-        r = faults.stall(g, name)
+def _twice(attempt, good, what: str) -> dict:
+    """``attempt()``, and once more if ``good`` rejects its result (the ``_twice`` rule)."""
+    r = attempt()
+    if not good(r):
+        print(f"\nfirst {what}: {r}")
+        r = attempt()
     return r
+
+
+def _stall_reported(r) -> bool:
+    return bool(faults.detected(r)) and not r.get("recovery_failure")
 
 
 def _up(r) -> bool:
@@ -89,14 +94,11 @@ def _up(r) -> bool:
 
 
 def test_any_start_order_comes_up(tmp_path):
-    # each order gets a second start if the first fails (the _twice rule): one process
-    # per node on 2 cores is at the edge of real time (the bench counts first starts)
     names = faults.process_names()
     rng = random.Random(19)
     for i in range(int(os.environ.get("BALLBOT_START_ORDERS", "2"))):
         order = rng.sample(names, len(names))
-        r = faults.start_order(order, log_dir=tmp_path / f"order{i}", real_time_factor=PACE)
-        if not _up(r):
-            print(f"\nfirst start of order {i}: {r}")
-            r = faults.start_order(order, log_dir=tmp_path / f"order{i}b", real_time_factor=PACE)
+        starts = iter("ab")
+        r = _twice(lambda: faults.start_order(order, log_dir=tmp_path / f"order{i}{next(starts)}",
+                                              real_time_factor=PACE), _up, f"start of order {i}")
         assert _up(r), r

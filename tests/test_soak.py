@@ -1,6 +1,6 @@
 """The 2-minute soak (bench/soak.py's ``measure``; the 30-minute one is
 ``./ballbot bench soak --minutes 30``): the full real-time graph with the recorder,
-shape-planned motions and pushes keeps balancing, never trips the watchdog, grows no
+goals on goal_pose and pushes keeps balancing, reaches every goal, never trips the watchdog, grows no
 process's memory by more than 5 % after the first minute, and the bag holds every
 message the nodes published (every stream is reliable while recording).
 """
@@ -34,7 +34,8 @@ def test_soak(tmp_path):
     s = soak.summary(r)
     assert all(code == 0 for code in r["codes"].values()), r["codes"]
     assert s["falls"] == 0 and s["watchdogs"] == 0, (r["status"], r["modes"])
-    assert r["motions"] >= 2 * MINUTES and r["pushes"] >= 2 * MINUTES, r["refused"]
+    assert r["goals"] >= MINUTES and r["pushes"] >= MINUTES, r["refused"]
+    assert r["goals_reached"] == r["goals"], r["refused"]
     assert s["max_rss_growth_percent"] <= 5.0, s["rss_growth_percent"]
     # the bench reports the count against a target of 0 (bench/results/soak.*.json); a
     # 2-minute run on a busy 2-core machine has lost a single sample of ~24,000 once

@@ -8,9 +8,9 @@ node declares them) in a ``ballbot_bringup.processes.ProcessGroup``: hw_sim and 
 controllers in the layout ``compose`` names (the description's option: ``all``, one
 container process; ``true``, the controllers in one and hw_sim in its own; ``false``,
 one process per node), the arm controller with ``arms=True``, shape_planner with
-``planner=True``; no map_server; hw_sim on the ``empty`` map with the robot at its
-origin (a 10 m room: nothing to bump into) unless ``hw_params`` name another map and
-start. An in-process rclpy observer node records the
+``planner=True``; no map_server; every node on the run's ``map_name``, by default
+the ``empty`` map with the robot at its origin (a 10 m room: nothing to bump into),
+unless ``hw_params`` name another start. An in-process rclpy observer node records the
 simulator's ground truth (``ground_truth/state``), the estimate (``ballbot_state``),
 ``hw_sim/status``, ``mode`` and ``diagnostics``, and calls ``set_mode``,
 ``hw_sim/apply_disturbance``, publishes ``cmd_vel``, ``heading_cmd``,
@@ -45,14 +45,15 @@ def graph_run_processes(rate: float = 200.0, lockstep: bool = True,
                         arms: bool = False, seed: int = 0, hw_params: dict | None = None,
                         node_params: dict | None = None, compose: str = "all",
                         planner: bool = False, record_states: bool = False,
-                        extra_nodes: tuple[str, ...] = (), map_name: str = "lab"
+                        extra_nodes: tuple[str, ...] = (), map_name: str = "empty"
                         ) -> list[tuple[str, list[str]]]:
     """(process name, argv) of the processes a :class:`GraphRun` starts, in start order
     (hw_sim last when it has its own process: it starts time once the others are up).
     ``hw_params``: hw_sim overrides; ``node_params``: {executable: overrides}, typed
     like the launcher's (undeclared ones are refused). ``record_states``: tick 0 waits
     for the observer's ground-truth subscription. ``extra_nodes``: more nodes of the
-    description (e.g. the navigation nodes); ``map_name``: the map option."""
+    description (e.g. the navigation nodes); ``map_name``: the map option, the world
+    hw_sim simulates and every other node's map alike."""
     description = "sim_arms" if arms else "sim"
     specs, options = graph.describe(description, {
         "rate": repr(float(rate)), "lockstep": "true" if lockstep else "false",
@@ -69,8 +70,7 @@ def graph_run_processes(rate: float = 200.0, lockstep: bool = True,
         if "model" in spec.params:
             extra.setdefault("model", model)
         if spec.name == "hw_sim":
-            # the robot at the origin of the empty map (a 10 m room): nothing in its way
-            extra = {"physics_rate": _physics_rate(rate), "seed": seed, "map": "empty",
+            extra = {"physics_rate": _physics_rate(rate), "seed": seed,
                      "initial.x": 0.0, "initial.y": 0.0,
                      "use_sim_time": False,      # hw_sim makes the time
                      **({"start_subscribers": ["joint_states", "ground_truth/state"],
@@ -126,7 +126,7 @@ class GraphRun:
                  hw_params: dict | None = None, node_params: dict | None = None,
                  log_dir: Path | None = None, echo=None, compose: str = "all",
                  planner: bool = False, record_states: bool = True,
-                 extra_nodes: tuple[str, ...] = (), map_name: str = "lab",
+                 extra_nodes: tuple[str, ...] = (), map_name: str = "empty",
                  start_order: list[str] | None = None, start_gap: float = 0.0):
         """``start_order``: the process names in the order to start them (default: the
         launcher's), ``start_gap`` wall s apart."""

@@ -81,11 +81,9 @@ class NavigationRun(GraphRun):
             "localizer": {"initial_pose.set": True, "initial_pose.x": x, "initial_pose.y": y,
                           "initial_pose.yaw": yaw, **(localizer or {})},
             "navigator": dict(navigator or {})}
-        # the simulated world is the navigator's map (a GraphRun's hw_sim is on the empty
-        # map otherwise); at most real time: the navigator is not part of the lockstep,
-        # and its commands reach the controllers later in simulated time the faster the
-        # simulation runs
-        hw = {"map": map_name, "initial.x": x, "initial.y": y, "initial.yaw": yaw,
+        # at most real time: the navigator is not part of the lockstep, and its commands
+        # reach the controllers later in simulated time the faster the simulation runs
+        hw = {"initial.x": x, "initial.y": y, "initial.yaw": yaw,
               "lockstep_max_rate": 1.0, **(hw_params or {})}
         super().__init__(lockstep=lockstep, legs_down=legs_down, seed=seed, hw_params=hw,
                          node_params=node_params, log_dir=log_dir, echo=echo, compose=compose,

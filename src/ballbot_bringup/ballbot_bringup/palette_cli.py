@@ -92,7 +92,9 @@ def describe(palette: Palette, path) -> str:
              f"  created {info.get('created', '?')}, model {info.get('model', '?')}, "
              f"d = {palette.grid_step} m, shape map {info.get('shape_map', '?')}",
              f"  verification: seed {b.get('seed')}, {b.get('samples_per_attempt')} samples "
-             f"per policy and attempt, {b.get('samples_total')} samples in all, built in "
+             f"per policy and attempt, each passing with a margin of at least "
+             f"{b.get('settings', {}).get('accept_margin', 0.0):.2f}, "
+             f"{b.get('samples_total')} samples in all, built in "
              f"{b.get('seconds', '?')} s on {b.get('executor', '?')}",
              f"  held-out check: {h.get('reached')}/{h.get('samples')} fresh starts (seed "
              f"{h.get('seed')}) reached G without leaving D' "

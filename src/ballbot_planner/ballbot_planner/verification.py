@@ -15,12 +15,17 @@ smallest of ``1 - sqrt(max level in D')``, ``1 - sqrt(level in G)`` and
 ``1 - max lean / lean_limit``: the fraction of the domain's radius (or of the lean
 limit) left at the tightest point; negative when it fails.
 
+Verification asks more of a sample than passing: its margin must be at least
+``accept_margin``. A finite sample of S cannot see every start, and the starts it
+misses fail near the samples that only just passed; keeping a margin on every sample
+keeps the unseen starts inside as well. The held-out check judges plain passing.
+
 The campaign (:func:`verify_policies`) runs in rounds: every policy not yet decided
 gets ``samples`` fresh start states in its S (the 8 principal-axis ends first, then a
 ``boundary_fraction`` on the boundary and the rest inside) at its current start scale;
-a policy whose samples all pass is accepted; otherwise its start scale shrinks by
-``shrink`` (never below the goal scale) and it is tried again, up to ``max_attempts``,
-after which it is rejected. Every sample's start and noise seed derive from (seed,
+a policy whose samples all pass with ``accept_margin`` to spare is accepted; otherwise
+its start scale shrinks by ``shrink`` (never below the goal scale) and it is tried
+again, up to ``max_attempts``, after which it is rejected. Every sample's start and noise seed derive from (seed,
 policy index, attempt, sample index) and each round is decided only when all its
 samples are in, so the outcome does not depend on the executor, the number of
 workers or the completion order: a local process pool and a Dask cluster give
@@ -65,6 +70,7 @@ class VerificationSettings:
     shrink: float = 0.85
     max_attempts: int = 6
     lean_limit: float = 0.2
+    accept_margin: float = 0.0     # fraction of the radius every accepted sample keeps
     heldout_samples: int = 1000
     heldout_seed: int = 1
     chunk: int = 4                 # samples per executor task
@@ -76,6 +82,8 @@ class VerificationSettings:
             raise ValueError(f"shrink must be in (0, 1), got {self.shrink}")
         if not self.lean_limit > 0:
             raise ValueError(f"lean_limit must be positive, got {self.lean_limit}")
+        if not 0.0 <= self.accept_margin < 1.0:
+            raise ValueError(f"accept_margin must be in [0, 1), got {self.accept_margin}")
         if self.heldout_samples < 0:
             raise ValueError("heldout_samples must be >= 0")
         if self.seed == self.heldout_seed:
@@ -215,10 +223,12 @@ def _run_all(executor: Executor, simulate, tasks: list[tuple[Policy, int, int, l
     return results
 
 
-def _summary(results: list[SampleResult], scale: float) -> dict:
+def _summary(results: list[SampleResult], scale: float, accept_margin: float) -> dict:
+    """One attempt's record; ``passed`` counts the samples that passed with
+    ``accept_margin`` to spare."""
     worst = min(results, key=lambda r: r.margin)
     return {"start_scale": float(scale), "samples": len(results),
-            "passed": int(sum(r.passed for r in results)),
+            "passed": int(sum(r.passed and r.margin >= accept_margin for r in results)),
             "worst_margin": float(worst.margin), "worst_check": worst.worst_check,
             "worst_sample": worst.index,
             "max_outer_level": float(max(r.outer_level for r in results)),
@@ -249,7 +259,7 @@ def verify_policies(primitives: Sequence, design: DomainDesign, simulate: Callab
             tasks.append((policy, i, attempt, list(zip(range(len(seeds)), offsets, seeds))))
         results = _run_all(executor, simulate, tasks, settings.lean_limit, settings.chunk)
         for i in pending:
-            summary = _summary(results[(i, attempt)], scales[i])
+            summary = _summary(results[(i, attempt)], scales[i], settings.accept_margin)
             attempts[i].append(summary)
             if summary["passed"] == summary["samples"]:
                 status[i] = "accepted"
@@ -269,6 +279,7 @@ def verify_policies(primitives: Sequence, design: DomainDesign, simulate: Callab
                         "samples": last["samples"],
                         "samples_total": int(sum(a["samples"] for a in attempts[i])),
                         "worst_margin": last["worst_margin"], "worst_check": last["worst_check"],
+                        "accept_margin": settings.accept_margin,
                         "seed": settings.seed, "attempts": attempts[i]}
         final_scale = last["start_scale"]
         out.append(make_policy(prim, design, final_scale, verification))

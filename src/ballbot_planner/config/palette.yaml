@@ -39,22 +39,23 @@ primitives:
   - {name: slowdown_fast_slow, from: fast, to: slow, steps: [5, 0], duration: 2.86}
   # rest to rest repositioning
   - {name: step_one, from: 0, to: 0, steps: [1, 0], duration: 3.0}
-  - {name: step_two, from: 0, to: 0, steps: [2, 0], duration: 3.5}
-  - {name: step_diagonal, from: 0, to: 0, steps: [1, 1], duration: 3.0}
+  - {name: step_two, from: 0, to: 0, steps: [2, 0], duration: 4.0}
+  - {name: step_diagonal, from: 0, to: 0, steps: [1, 1], duration: 3.5}
   - {name: step_knight_left, from: 0, to: 0, steps: [2, 1], duration: 3.8, mirror: step_knight_right}
   # quarter turns and a U-turn (durations: peak acceleration about 0.8 m/s^2)
-  - {name: turn_left_slow_tight, from: slow, to: slow, heading: +y, steps: [1, 1], duration: 2.0, mirror: turn_right_slow_tight}
+  - {name: turn_left_slow_tight, from: slow, to: slow, heading: +y, steps: [1, 1], duration: 2.4, mirror: turn_right_slow_tight}
   - {name: turn_left_slow_wide, from: slow, to: slow, heading: +y, steps: [2, 2], duration: 2.8, mirror: turn_right_slow_wide}
   - {name: turn_left_medium, from: medium, to: medium, heading: +y, steps: [5, 5], duration: 4.0, mirror: turn_right_medium}
   - {name: turn_left_fast, from: fast, to: fast, heading: +y, steps: [6, 6], duration: 4.9, mirror: turn_right_fast}
-  - {name: uturn_left_slow, from: slow, to: slow, heading: -x, steps: [0, 2], duration: 3.7, mirror: uturn_right_slow}
+  - {name: uturn_left_slow, from: slow, to: slow, heading: -x, steps: [0, 2], duration: 4.2, mirror: uturn_right_slow}
   # S-curves (one or two grid steps to the side)
-  - {name: scurve_left_slow, from: slow, to: slow, steps: [3, 1], duration: 3.0, mirror: scurve_right_slow}
+  - {name: scurve_left_slow, from: slow, to: slow, steps: [3, 1], duration: 3.4, mirror: scurve_right_slow}
   - {name: scurve_left_medium, from: medium, to: medium, steps: [6, 1], duration: 3.0, mirror: scurve_right_medium}
   - {name: scurve_left_fast, from: fast, to: fast, steps: [7, 1], duration: 2.8, mirror: scurve_right_fast}
   - {name: scurve2_left_slow, from: slow, to: slow, steps: [4, 2], duration: 4.0, mirror: scurve2_right_slow}
+  - {name: scurve2_left_medium, from: medium, to: medium, steps: [8, 2], duration: 4.0, mirror: scurve2_right_medium}
   # curved start and stop
-  - {name: start_left_slow, from: 0, to: slow, heading: +y, steps: [1, 1], duration: 2.8, mirror: start_right_slow}
+  - {name: start_left_slow, from: 0, to: slow, heading: +y, steps: [1, 1], duration: 3.2, mirror: start_right_slow}
   - {name: stop_left_slow, from: slow, to: 0, steps: [1, 1], duration: 3.4, mirror: stop_right_slow}
 
 # Domains (5.2.2): hyper-ellipsoids in (x, y, x', y') about the reference,
@@ -79,5 +80,6 @@ verification:
   shrink: 0.9             # start scale factor after a failed attempt
   max_attempts: 6
   lean_limit: 0.2         # rad, the balancing controller's region (body lean from vertical)
+  accept_margin: 0.05     # an accepted attempt's every sample keeps this fraction of D', G and the lean limit unused, so that starts between the samples pass too
   heldout_samples: 1000   # fresh random starts in S over all policies, after acceptance
   heldout_seed: 1

@@ -37,7 +37,7 @@ def test_every_policy_passed_all_its_samples(palette):
         assert v["accepted"], p.name
         last = v["attempts"][-1]
         assert last["passed"] == last["samples"] == v["samples"] > 0, p.name
-        assert v["worst_margin"] >= 0.0, p.name
+        assert v["worst_margin"] >= v["accept_margin"] >= 0.0, p.name
         assert v["samples_total"] == sum(a["samples"] for a in v["attempts"])
     build = palette.info["build"]
     assert build["samples_total"] >= sum(p.verification["samples_total"] for p in palette.policies)
@@ -61,9 +61,6 @@ def test_heldout_is_drawn_apart_from_the_verification(palette):
     assert sum(r for _, r in held["per_policy"].values()) == round(held["fraction"] * held["samples"])
 
 
-@pytest.mark.xfail(strict=True, reason="the shipped palette (domains 0.16 m, sized for the lab "
-                   "map) reaches G inside D' from 98.6 % of the held-out starts, short of the "
-                   "99 % target: its 30-sample verification is not strict enough at this size")
 def test_heldout_fraction_meets_the_target(palette):
     assert palette.info["heldout"]["fraction"] >= 0.99
 

@@ -122,6 +122,25 @@ def test_failing_starts_shrink_the_start_set_until_every_sample_passes():
         assert p.goal_set.half_axes_xy() == pytest.approx([0.125] * 2)
 
 
+def test_an_accept_margin_shrinks_start_sets_that_only_just_pass():
+    # slow decay: the final error is what G's margin measures, and it scales with S
+    slow = functools.partial(fake_simulate, rate=0.5, tolerated=1.0)
+    plain = VerificationSettings(samples=10, seed=3, heldout_seed=4)
+    strict = VerificationSettings(samples=10, seed=3, heldout_seed=4, accept_margin=0.3)
+    with open_executor(workers=0) as ex:
+        loose = verify_policies(_prims(), DESIGN, slow, plain, ex)
+        tight = verify_policies(_prims(), DESIGN, slow, strict, ex)
+    assert any(p.verification["accepted"] and p.verification["worst_margin"] < 0.3 for p in loose)
+    for a, b in zip(loose, tight):
+        assert b.verification["start_scale"] <= a.verification["start_scale"], a.name
+        if b.verification["accepted"]:
+            assert b.verification["worst_margin"] >= 0.3, b.name
+    assert any(b.verification["start_scale"] < a.verification["start_scale"]
+               for a, b in zip(loose, tight))
+    with pytest.raises(ValueError, match="accept_margin"):
+        VerificationSettings(accept_margin=1.0)
+
+
 def test_a_policy_that_never_passes_is_rejected_at_the_goal_scale():
     never = functools.partial(fake_simulate, tolerated=0.0)
     with open_executor(workers=0) as ex:
