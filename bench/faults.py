@@ -32,6 +32,16 @@ def _graph(log_dir):
     return faults.graph(log_dir, planner=True)
 
 
+def _recovery(k: dict) -> str:
+    """How the robot came back after a kill and restart, in words."""
+    if k["balancing_again"]:
+        return "balancing again"
+    if "lost_after_restart" in k:
+        back = k["recovery_failure"] or "balancing after a reset"
+        return f"not balancing 1 s after the restart ({k['lost_after_restart']}); {back}"
+    return f"failed: {k['recovery_failure']}"
+
+
 def run(quick: bool = False) -> list[dict]:
     if "ROS_DOMAIN_ID" not in os.environ:
         from ballbot_bringup.testing import reserve_domain_id
@@ -67,10 +77,7 @@ def run(quick: bool = False) -> list[dict]:
         out.append({"metric": f"{tag}.rejoined_and_balancing", "value":
                     float(k["rejoined"] and k["balancing_again"]), "unit": "1", "target": 1.0,
                     "better": "higher", "note": f"own diagnostics {k['rejoin_wall_s']:.1f} wall s "
-                                                "after the restart; " + (
-                                                    f"failed: {k['recovery_failure']}"
-                                                    if k.get("recovery_failure") else
-                                                    "balancing again")})
+                                                "after the restart; " + _recovery(k)})
     for s in stalls:
         found = faults.detected(s)
         out.append({"metric": f"stall.{s['node']}.detected", "value": float(found is not None),

@@ -139,7 +139,11 @@ def kill_and_restart(g, name: str, watch: float = 2.0) -> dict:
         out["balancing_again"] = not out["recovery_failure"]
     else:
         g.advance(g.now() + 1.0)
-        out["balancing_again"] = g.latest_status == "ok"
+        out["balancing_again"] = g.latest_status == "ok" and g.latest_mode == "balance"
+        if not out["balancing_again"]:
+            # the next fault must start from balancing
+            out["lost_after_restart"] = f"status {g.latest_status}, mode {g.latest_mode}"
+            out["recovery_failure"] = back_to_balancing(g)
     return out
 
 
