@@ -1,8 +1,9 @@
 """The 2-minute soak (bench/soak.py's ``measure``; the 30-minute one is
 ``./ballbot bench soak --minutes 30``): the full real-time graph with the recorder,
-goals on goal_pose and pushes keeps balancing, reaches every goal, never trips the watchdog, grows no
-process's memory by more than 5 % after the first minute, and the bag holds every
-message the nodes published (every stream is reliable while recording).
+goals on goal_pose and pushes keeps balancing, reaches every goal, never trips the
+watchdog, grows no process's memory by more than 5 % after the first minute, and the
+bag holds every message the nodes published (every stream is reliable while
+recording).
 """
 import importlib.util
 import os

@@ -91,6 +91,11 @@ def back_to_balancing(g, timeout: float = 60.0) -> str:
         r = _reset(g, legs_down=True)
         if not r.success:
             return f"reset refused: {r.message}"
+        # a reset with the legs down ends at rest; until the leg controller says so, a
+        # "balance" heard before it is stale (with the estimator dead the leg controller
+        # hears nothing, and its mode stays "balance" while the robot falls)
+        if not _wait(lambda: g.latest_mode != "balance", 10.0):
+            return "mode still balance 10 wall s after a reset with the legs down"
     deadline = time.monotonic() + timeout
     answer, requests = "", 0
     while not (g.latest_mode == "balance" and g.latest_status == "ok"):

@@ -5,6 +5,11 @@ in another context listens and, in the second test, publishes on the same topic.
 subscription must get every message exactly once: the local ones in-process (at once,
 inside ``publish``), the outsider's through DDS; a DDS copy of a local message is not
 delivered again.
+
+Each test has a topic of its own and destroys its nodes at teardown, also when it
+fails (pytest keeps a failed test's frames, and with them its nodes): a previous
+test's endpoints, still in the DDS graph for a moment after it ends, must not count
+as subscribers here, nor appear on the topics a later test records.
 """
 import time
 
@@ -16,12 +21,12 @@ from std_msgs.msg import Float64
 from ballbot_common import node as bnode
 from ballbot_common.node import BallbotNode
 
-TOPIC = "in_process_probe"
 
 
 @pytest.fixture
 def contexts():
-    made = []
+    """``make()`` gives a fresh rclpy context; ``make.nodes`` are destroyed at teardown."""
+    made, nodes = [], []
 
     def make():
         ctx = rclpy.Context()
@@ -29,7 +34,10 @@ def contexts():
         made.append(ctx)
         return ctx
 
+    make.nodes = nodes
     yield make
+    for node in nodes:
+        node.destroy_node()
     for ctx in made:
         ctx.try_shutdown()
 
@@ -41,15 +49,16 @@ def _spin(executors, seconds):
             ex.spin_once(timeout_sec=0.01)
 
 
-def _graph(contexts):
+def _graph(contexts, topic: str):
     inside, outside = contexts(), contexts()
     talker = BallbotNode("probe_talker", context=inside)
     listener = BallbotNode("probe_listener", context=inside)
     stranger = rclpy.create_node("probe_stranger", context=outside)
+    contexts.nodes.extend([talker, listener, stranger])
     got, heard = [], []
-    listener.create_subscription(Float64, TOPIC, lambda m: got.append(m.data), 100)
-    stranger.create_subscription(Float64, TOPIC, lambda m: heard.append(m.data), 100)
-    pub = talker.create_publisher(Float64, TOPIC, 100)
+    listener.create_subscription(Float64, topic, lambda m: got.append(m.data), 100)
+    stranger.create_subscription(Float64, topic, lambda m: heard.append(m.data), 100)
+    pub = talker.create_publisher(Float64, topic, 100)
     ex_in, ex_out = SingleThreadedExecutor(context=inside), SingleThreadedExecutor(context=outside)
     ex_in.add_node(talker)
     ex_in.add_node(listener)
@@ -62,7 +71,7 @@ def _graph(contexts):
 
 
 def test_local_messages_arrive_once_in_process_and_reach_an_outside_listener(contexts):
-    pub, _, executors, got, heard = _graph(contexts)
+    pub, _, executors, got, heard = _graph(contexts, "in_process_probe_local")
     for i in range(20):
         pub.publish(Float64(data=float(i)))
         assert got[-1] == float(i)              # delivered inside publish
@@ -72,8 +81,9 @@ def test_local_messages_arrive_once_in_process_and_reach_an_outside_listener(con
 
 
 def test_an_outside_publisher_reaches_local_subscriptions_without_duplicates(contexts):
-    pub, stranger, executors, got, heard = _graph(contexts)
-    foreign = stranger.create_publisher(Float64, TOPIC, 100)
+    topic = "in_process_probe_foreign"
+    pub, stranger, executors, got, heard = _graph(contexts, topic)
+    foreign = stranger.create_publisher(Float64, topic, 100)
     _spin(executors, 2 * bnode.FOREIGN_CHECK_PERIOD + 1.0)   # matched, and noticed
     for i in range(20):
         pub.publish(Float64(data=float(i)))

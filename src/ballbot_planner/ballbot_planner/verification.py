@@ -25,12 +25,12 @@ gets ``samples`` fresh start states in its S (the 8 principal-axis ends first, t
 ``boundary_fraction`` on the boundary and the rest inside) at its current start scale;
 a policy whose samples all pass with ``accept_margin`` to spare is accepted; otherwise
 its start scale shrinks by ``shrink`` (never below the goal scale) and it is tried
-again, up to ``max_attempts``, after which it is rejected. Every sample's start and noise seed derive from (seed,
-policy index, attempt, sample index) and each round is decided only when all its
-samples are in, so the outcome does not depend on the executor, the number of
-workers or the completion order: a local process pool and a Dask cluster give
-identical results. :func:`heldout_check` draws fresh uniform starts in the accepted
-start sets with another seed.
+again, up to ``max_attempts``, after which it is rejected. Every sample's start and
+noise seed derive from (seed, policy index, attempt, sample index) and each round is
+decided only when all its samples are in, so the outcome does not depend on the
+executor, the number of workers or the completion order: a local process pool and a
+Dask cluster give identical results. :func:`heldout_check` draws fresh uniform starts
+in the accepted start sets with another seed.
 
 Executors: any ``concurrent.futures.Executor``; :func:`open_executor` gives a local
 process pool (default), an in-process thread (``workers=0``) or the executor of a
