@@ -29,6 +29,7 @@ from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Path
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from std_msgs.msg import String
 
 from ballbot_dynamics import MODEL_NAMES
@@ -183,6 +184,10 @@ class ShapePlannerNode(BallbotNode):
         planner = self.service.planner(values["repeat.model"], config.default_sample_period)
         self.learn_repeat = LearnRepeat.from_values(values, planner)
         self.state_sub = None
+        # the state subscription comes and goes with the mode: a multi-threaded executor
+        # can still hold a message of it when it goes, and must not block the services
+        # (their group) behind that one
+        self.state_group = MutuallyExclusiveCallbackGroup()
         self.path_t0: int | None = None        # ns, stamp of the path's first point
         self.path_published = -math.inf        # s, simulated
         self.path_pub = self.create_publisher(Path, "learned_path", qos.LATCHED)
@@ -195,7 +200,8 @@ class ShapePlannerNode(BallbotNode):
         wanted = msg.data in ("learn", "repeat")
         if wanted and self.state_sub is None:
             self.state_sub = self.create_subscription(BallbotState, "ballbot_state",
-                                                      self._on_state, qos.CONTROL)
+                                                      self._on_state, qos.CONTROL,
+                                                      callback_group=self.state_group)
         elif not wanted and self.state_sub is not None:
             self.destroy_subscription(self.state_sub)
             self.state_sub = None
