@@ -11,7 +11,10 @@
   ``stall.NODE.stayed_up`` for the nodes the robot balances without: no fall over the
   stall and the resume;
 * ``start_orders.up``: the processes started in 20 seeded random orders (``quick``: 3),
-  0.3 s apart: how many came up balancing.
+  0.3 s apart: how many came up balancing;
+* ``join.watchdogs``, ``join.falls``: a participant from outside the stack (a bare rclpy
+  node, as ``ros2 topic echo`` or RViz would be) joined the balancing graph and left, 20
+  times (``quick``: 5): how often hw_sim's watchdog tripped or the robot fell.
 
 The estimator's IMU timeout is raised to 60 periods (its default, 4 periods = 20 ms, is
 below what this loaded 2-core machine delays one delivery by); hw_sim's watchdog is its
@@ -54,6 +57,10 @@ def run(quick: bool = False) -> list[dict]:
             g.wait_started()
             g.advance(g.now() + 2.0)
             kills = [faults.kill_and_restart(g, n) for n in faults.NON_CRITICAL + faults.CRITICAL]
+        with _graph(tmp / "join") as g:
+            g.wait_started()
+            g.advance(g.now() + 2.0)
+            joins = faults.participant_joins(g, count=5 if quick else 20)
         with _graph(tmp / "stall") as g:
             g.wait_started()
             g.advance(g.now() + 2.0)
@@ -90,6 +97,11 @@ def run(quick: bool = False) -> list[dict]:
                     "note": "no fall over the stall and its resume" + (
                         "" if s["stayed_up"] else
                         f"; back to balancing: {s.get('recovery_failure') or 'yes'}")})
+    for what in ("watchdogs", "falls"):
+        out.append({"metric": f"join.{what}", "value": float(joins[what]), "unit": "joins",
+                    "target": 0.0, "better": "lower",
+                    "note": f"of {joins['joins']} joins of a bare rclpy node for 2 wall s each"
+                            + "".join(f"; recovery failed: {f}" for f in joins["recovery_failures"])})
     failed = [o for o in orders
               if not (o["up"] and o.get("status") == "ok" and o.get("mode") == "balance")]
     out.append({"metric": "start_orders.up", "value": float(len(orders) - len(failed)),

@@ -1,6 +1,8 @@
 """ament_python package ballbot_common: the rclpy plumbing every ballbot node shares
 (parameters from YAML, the node main loop, the lean executor, QoS profiles, publication
-counting). No executables."""
+counting, the Fast DDS profile). No executables."""
+from glob import glob
+
 from setuptools import find_packages, setup
 
 PACKAGE = "ballbot_common"
@@ -12,6 +14,7 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + PACKAGE]),
         ("share/" + PACKAGE, ["package.xml"]),
+        ("share/" + PACKAGE + "/config", glob("config/*.xml")),
     ],
     install_requires=["setuptools"],
     zip_safe=True,

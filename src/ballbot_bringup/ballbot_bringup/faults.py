@@ -9,7 +9,10 @@ s, from hw_sim's clock and ground truth):
   balancing through the public interfaces (``hw_sim/reset`` when it fell, ``set_mode``);
 * ``stall(g, name)``: SIGSTOP one node for 1 s, then SIGCONT; what diagnostics reported
   meanwhile (hw_sim's status and "hw_sim: commands", the controllers' faults);
-* ``start_order(order)``: start the processes in ``order`` and check the graph comes up.
+* ``start_order(order)``: start the processes in ``order`` and check the graph comes up;
+* ``participant_joins(g)``: a participant from outside the stack (a bare rclpy node, as
+  ``ros2 topic echo`` or RViz would be) joins the balancing graph and leaves, several
+  times: the watchdog trips and falls it caused.
 
 The balance loop is hw_sim -> state_estimator -> balance_controller -> hw_sim: without
 either controller no ball command arrives and hw_sim's watchdog (``safety.
@@ -27,6 +30,8 @@ from __future__ import annotations
 import math
 import os
 import signal
+import subprocess
+import sys
 import time
 
 import numpy as np
@@ -115,7 +120,12 @@ def back_to_balancing(g, timeout: float = 60.0) -> str:
 
 
 def kill_and_restart(g, name: str, watch: float = 2.0) -> dict:
-    """SIGKILL ``name`` while balancing; the reaction, the restart and the recovery."""
+    """SIGKILL ``name`` while balancing; the reaction, the restart and the recovery.
+    ``balancing_again``: for a node the robot balances without, still balancing 1 s after
+    the restart with no help (else ``lost_after_restart`` says what was found); for the
+    balance loop's nodes, balancing again through the public interfaces. Either way the
+    robot ends balancing for the next fault (``recovery_failure``: the step that failed,
+    "" when none)."""
     t_kill = g.now()
     n_status = len(g.rec.status)
     g.kill(name, signal.SIGKILL)
@@ -139,16 +149,16 @@ def kill_and_restart(g, name: str, watch: float = 2.0) -> dict:
     g.restart(name)
     out["rejoined"] = _rejoined(g, name, since)
     out["rejoin_wall_s"] = time.monotonic() - w0
-    if name in CRITICAL or g.latest_mode != "balance":
-        out["recovery_failure"] = back_to_balancing(g)
-        out["balancing_again"] = not out["recovery_failure"]
-    else:
+    if name not in CRITICAL:
+        # the robot balanced on without the node: it must still, with the node back
         g.advance(g.now() + 1.0)
-        out["balancing_again"] = g.latest_status == "ok" and g.latest_mode == "balance"
-        if not out["balancing_again"]:
-            # the next fault must start from balancing
-            out["lost_after_restart"] = f"status {g.latest_status}, mode {g.latest_mode}"
-            out["recovery_failure"] = back_to_balancing(g)
+        if g.latest_status == "ok" and g.latest_mode == "balance":
+            out["balancing_again"] = True
+            return out
+        out["lost_after_restart"] = f"status {g.latest_status}, mode {g.latest_mode}"
+    # the next fault must start from balancing, whatever this one did
+    out["recovery_failure"] = back_to_balancing(g)
+    out["balancing_again"] = not out["recovery_failure"] and "lost_after_restart" not in out
     return out
 
 
@@ -212,6 +222,35 @@ def start_order(order: list[str], gap: float = 0.3, log_dir=None,
         g.advance(g.now() + 2.0)
         return {"order": order, "up": True, "up_wall_s": up_s, "status": g.latest_status,
                 "mode": g.latest_mode}
+
+
+#: a participant from outside the stack: a bare rclpy node that stays argv[1] wall s
+VISITOR = ("import sys, time, rclpy\n"
+           "rclpy.init()\n"
+           "node = rclpy.create_node('visitor')\n"
+           "time.sleep(float(sys.argv[1]))\n")
+
+
+def participant_joins(g, count: int = 8, stay: float = 2.0) -> dict:
+    """``count`` times in turn, ``VISITOR`` joins the balancing graph for ``stay`` wall s
+    and leaves (Fast DDS's default setup: it is no ballbot node). hw_sim's watchdog trips
+    (``watchdogs``) and falls (``falls``) meanwhile, from its status; after each, the
+    robot is brought back to balancing, so each join starts from balancing
+    (``recovery_failures``: the steps that failed)."""
+    out = {"joins": count, "watchdogs": 0, "falls": 0, "recovery_failures": []}
+    for _ in range(count):
+        n_status = len(g.rec.status)
+        subprocess.run([sys.executable, "-c", VISITOR, str(stay)], check=True, timeout=60.0,
+                       stdout=subprocess.DEVNULL)
+        g.advance(g.now() + 1.0)        # what the leaving participant may still cause
+        seen = [s for _, s in g.rec.status[n_status:]]
+        out["watchdogs"] += "watchdog" in seen
+        out["falls"] += "fallen" in seen
+        if g.latest_status != "ok" or g.latest_mode != "balance":
+            failure = back_to_balancing(g)
+            if failure:
+                out["recovery_failures"].append(failure)
+    return out
 
 
 def process_names() -> list[str]:
