@@ -16,6 +16,8 @@
   node, as ``ros2 topic echo`` or RViz would be) joined the balancing graph and left, 20
   times (``quick``: 5): how often hw_sim's watchdog tripped or the robot fell.
 
+Every process runs on the per-process layout's Fast DDS profile (``faults.graph``;
+``FASTDDS_BUILTIN_TRANSPORTS=DEFAULT ./ballbot bench faults`` measures without it).
 The estimator's IMU timeout is raised to 60 periods (its default, 4 periods = 20 ms, is
 below what this loaded 2-core machine delays one delivery by); hw_sim's watchdog is its
 default 50 ms.

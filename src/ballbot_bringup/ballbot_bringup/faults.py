@@ -49,13 +49,18 @@ OBSERVER_LAG = 0.03
 def graph(log_dir=None, record_states: bool = True, real_time_factor: float = 1.0, **kwargs):
     """The graph faults are injected into: one process per node, 200 Hz, balancing,
     hw_sim's watchdog as configured (50 ms of simulated time), real time unless
-    ``real_time_factor`` (simulated s per wall s) says slower. ``record_states=False``
-    when only statuses and diagnostics are watched (the observer then costs the graph
-    less); ``kwargs`` go to ``GraphRun``."""
+    ``real_time_factor`` (simulated s per wall s) says slower, every process on the
+    per-process layout's Fast DDS profile (``ballbot_common.fastdds_profile``, unless
+    you set up DDS yourself). ``record_states=False`` when only statuses and
+    diagnostics are watched (the observer then costs the graph less); ``kwargs`` go to
+    ``GraphRun``."""
+    from ballbot_common import fastdds_profile
+
     from .graph_run import GraphRun
     return GraphRun(rate=200.0, lockstep=False, legs_down=False, compose="false",
                     log_dir=log_dir, record_states=record_states, node_params=NODE_PARAMS,
-                    hw_params={"real_time_factor": float(real_time_factor)}, **kwargs)
+                    hw_params={"real_time_factor": float(real_time_factor)},
+                    extra_env=fastdds_profile.environment(), **kwargs)
 
 
 def _lean_deg(a) -> np.ndarray:

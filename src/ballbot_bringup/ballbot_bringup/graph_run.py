@@ -22,6 +22,7 @@ closed loop (``ballbot_bringup.closed_loop``); this is for what must cross proce
 from __future__ import annotations
 
 import math
+import os
 import threading
 import time
 from dataclasses import dataclass, field
@@ -127,9 +128,11 @@ class GraphRun:
                  log_dir: Path | None = None, echo=None, compose: str = "all",
                  planner: bool = False, record_states: bool = True,
                  extra_nodes: tuple[str, ...] = (), map_name: str = "empty",
-                 start_order: list[str] | None = None, start_gap: float = 0.0):
+                 start_order: list[str] | None = None, start_gap: float = 0.0,
+                 extra_env: dict[str, str] | None = None):
         """``start_order``: the process names in the order to start them (default: the
-        launcher's), ``start_gap`` wall s apart."""
+        launcher's), ``start_gap`` wall s apart; ``extra_env``: variables added to this
+        process's environment for the processes started."""
         import rclpy
         from ballbot_common.executor import make_executor
 
@@ -142,7 +145,8 @@ class GraphRun:
                                         record_states, extra_nodes, map_name)
         self.rate = float(rate)
         isolate()          # never another run's graph (a benchmark beside a test run)
-        self.group = ProcessGroup(log_dir=log_dir, echo=echo)
+        self.group = ProcessGroup(env={**os.environ, **(extra_env or {})}, log_dir=log_dir,
+                                  echo=echo)
         self.context = rclpy.Context()
         rclpy.init(context=self.context)
         self.node = rclpy.create_node("control_scenario_observer", context=self.context)

@@ -1,9 +1,6 @@
 """The ``main()`` of every ballbot executable: init, spin, graceful stop, final counts.
 
-``run(factories)`` starts DDS with the project's Fast DDS profile unless the user set up
-DDS themselves (``fastdds_profile``: a shorter shared-memory port health check, so a
-participant joining the graph cannot hold the balance loop's publishers past hw_sim's
-watchdog), creates the node(s) and spins them on ``executor.make_executor()``
+``run(factories)`` creates the node(s) and spins them on ``executor.make_executor()``
 (the lean executor unless ``BALLBOT_EXECUTOR=stock``). rclpy is initialized without
 its signal handlers (they would shut the context down at once and lose what was just
 published); instead (``graceful_stop.GracefulStop``) the first SIGINT/SIGTERM asks the
@@ -38,7 +35,6 @@ from rclpy.duration import Duration
 from rclpy.executors import ExternalShutdownException
 from rclpy.signals import SignalHandlerOptions
 
-from . import fastdds_profile
 from .executor import make_executor
 from .graceful_stop import GracefulStop, wait_all_acked
 from .node import publication_counts
@@ -91,7 +87,6 @@ def run(factories: Callable | Iterable[Callable], args=None,
     factories = list(factories)
     stopper = GracefulStop(name=getattr(factories[0], "__name__", "node") if factories else "")
     stopper.install()               # before rclpy.init: a signal during start-up counts
-    fastdds_profile.apply()          # before the first participant: Fast DDS reads it then
     try:
         rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
     except Exception as exc:         # rcl refused the arguments (a params file not YAML ...)

@@ -1,17 +1,18 @@
 <?xml version="1.0" encoding="UTF-8"?>
 <!--
-  The Fast DDS participant profile of every ballbot process (ballbot_common.fastdds_profile).
+  The Fast DDS participant profile for the one-process-per-node layout
+  (ballbot_common.fastdds_profile; the fault benches and tests start their graphs with it).
 
   Fast DDS's default transports (shared memory, then UDPv4), with one change: the shared-memory
   port health check times out after 50 ms instead of 1000 ms. When a participant joins the graph,
   each process that opens its shared-memory port checks the port's listeners and, meanwhile, every
-  publish of that process through shared memory waits, for up to a third of the timeout: 333 ms by
+  publish of that process through shared memory waits, for a third of the timeout: 333 ms by
   default, 66 control periods at 200 Hz, long enough for hw_sim's 50 ms watchdog to cut the motors
   when the waiting process is in the balance loop. With 50 ms the wait is 17 ms for a port whose
-  listener answers, 50 ms at most.
+  listener answers, 50 ms at most. The cost: a listener that does not answer within 50 ms has its
+  port recreated, losing what was in flight.
 
-  Your own profile wins: set FASTRTPS_DEFAULT_PROFILES_FILE (or FASTDDS_BUILTIN_TRANSPORTS) and
-  this file is not used.
+  Use: export FASTRTPS_DEFAULT_PROFILES_FILE=<this file> before starting the nodes.
 -->
 <profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
   <transport_descriptors>

@@ -1,4 +1,4 @@
-"""The Fast DDS profile ballbot nodes start with (ballbot_common.fastdds_profile)."""
+"""The Fast DDS profile of the per-process layout (ballbot_common.fastdds_profile)."""
 from __future__ import annotations
 
 import os
@@ -13,23 +13,19 @@ from ballbot_common import fastdds_profile as fp
 NS = {"p": "http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles"}
 
 
-def test_applied_when_the_user_left_dds_alone():
-    env = {"PATH": "/usr/bin"}
-    path = fp.apply(env)
-    assert path and os.path.isfile(path) and env[fp.PROFILE_ENV] == path
-    assert fp.apply(env) is None            # set now: applying again changes nothing
+def test_used_when_the_user_left_dds_alone():
+    extra = fp.environment({"PATH": "/usr/bin"})
+    assert list(extra) == [fp.PROFILE_ENV] and os.path.isfile(extra[fp.PROFILE_ENV])
     assert fp.wanted({"RMW_IMPLEMENTATION": "rmw_fastrtps_dynamic_cpp"})
 
 
 @pytest.mark.parametrize("name", fp.USER_SETTINGS)
 def test_a_users_own_fastdds_setup_is_left_alone(name):
-    env = {name: ""}                         # set, even to nothing: the user's choice
-    assert fp.apply(env) is None and env == {name: ""}
+    assert fp.environment({name: ""}) == {}     # set, even to nothing: the user's choice
 
 
 def test_another_middleware_is_left_alone():
-    env = {"RMW_IMPLEMENTATION": "rmw_cyclonedds_cpp"}
-    assert fp.apply(env) is None and fp.PROFILE_ENV not in env
+    assert fp.environment({"RMW_IMPLEMENTATION": "rmw_cyclonedds_cpp"}) == {}
 
 
 def test_the_profile_keeps_the_default_transports_with_a_short_port_health_check():
@@ -49,15 +45,14 @@ def test_the_profile_keeps_the_default_transports_with_a_short_port_health_check
 
 
 def test_fast_dds_takes_the_profile_without_complaint():
-    code = ("from ballbot_common import fastdds_profile\n"
-            "assert fastdds_profile.apply()\n"
-            "import rclpy\n"
+    code = ("import rclpy\n"
             "rclpy.init()\n"
             "node = rclpy.create_node('profile_probe')\n"
             "node.create_publisher(__import__('std_msgs.msg').msg.String, 'profile_probe', 1)\n"
             "node.destroy_node()\n"
             "rclpy.shutdown()\n")
     env = {k: v for k, v in os.environ.items() if k not in fp.USER_SETTINGS}
+    env[fp.PROFILE_ENV] = fp.profile_path()
     r = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
                        timeout=60)
     assert r.returncode == 0, r.stderr
