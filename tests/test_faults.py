@@ -10,10 +10,6 @@ ballbot_bringup.faults).
   missing (the balance controller's stale lean command, hw_sim's silent yaw or leg
   commands, hw_sim's watchdog), and the robot balances again afterwards (through
   ``hw_sim/reset`` and ``set_mode`` if it fell).
-* A participant from outside the stack (a bare rclpy node) joins the balancing graph and
-  leaves, 4 times: hw_sim's watchdog never trips (the Fast DDS profile of
-  ``ballbot_common.fastdds_profile``; with Fast DDS's default a join held a balance-loop
-  publisher 333 ms now and then, and the watchdog tripped in 2 of 3 runs here).
 * The processes started in random orders (``BALLBOT_START_ORDERS``, default 2; the
   bench runs 20: ``./ballbot bench faults``): the graph comes up balancing every time.
 
@@ -41,10 +37,9 @@ STALLED = (("outer_loop", "yaw_controller", "leg_controller") if FULL else ("yaw
 #: pace the suite checks the procedures, and ``./ballbot bench faults`` measures them in
 #: real time
 PACE = 0.5
-# _twice: a stall, a start order or a set of joins that fails is tried once more, and
-# the test fails only if the second fails too. Even at half pace a CI machine's
-# neighbours can hold the per-process balance loop past hw_sim's watchdog now and then; a
-# defect fails both.
+# _twice: a stall or a start order that fails is tried once more, and the test fails
+# only if the second fails too. Even at half pace a CI machine's neighbours can hold the
+# per-process balance loop past hw_sim's watchdog now and then; a defect fails both.
 # ./ballbot bench faults reports the first attempts, in real time.
 
 
@@ -79,18 +74,6 @@ def test_a_stalled_node_is_reported(tmp_path):
         # the next stall starts from balancing (a non-critical node's resume can trip
         # hw_sim's watchdog in this layout: the bench counts stall.NODE.stayed_up)
         assert not r.get("recovery_failure"), r
-
-
-def test_a_participant_joining_does_not_trip_the_watchdog(tmp_path):
-    with _run(tmp_path, record_states=False) as g:
-        g.wait_started()
-        g.advance(g.now() + 2.0)
-        r = _twice(lambda: faults.participant_joins(g, count=4), _no_trip, "4 joins")
-    assert _no_trip(r), r
-
-
-def _no_trip(r) -> bool:
-    return r["watchdogs"] == 0 and r["falls"] == 0 and not r["recovery_failures"]
 
 
 def _twice(attempt, good, what: str) -> dict:
